@@ -1,0 +1,1 @@
+"""Wire contracts shared by a driver and its twin (register maps, line protocols)."""

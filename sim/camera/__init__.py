@@ -1,0 +1,1 @@
+"""The camera twin: scene description, reflectance, renderers, sensor model."""
