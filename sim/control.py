@@ -91,9 +91,8 @@ class ControlServer:
                 "error": f"unknown command {name!r}; known: {sorted(self._handlers)}",
             }
         try:
-            result = handler(request)
-            if asyncio.iscoroutine(result):
-                result = await result
+            outcome = handler(request)
+            result: dict[str, Any] = await outcome if isinstance(outcome, Awaitable) else outcome
         except Exception as exc:  # an injected fault must never take the twin down
             log.warning("control command %s failed: %s", name, exc)
             return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
