@@ -1,0 +1,1 @@
+"""The paper's simulation study: sweep, success metric, Dask runner, report, trade-off bench."""
