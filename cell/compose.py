@@ -1,13 +1,178 @@
 """The composition root: the one module that knows both the real drivers and the twins.
 
-It builds a cell from a config file (see :mod:`cell.config`) and names the entry points of the
-``cell`` command and of the standalone twins.
+It builds a cell from a config file (see :mod:`cell.config`), starting the twins a config asks
+for as their own processes, and names the entry points of the ``cell`` command and of the
+standalone twins. Driver and twin modules are imported only when a config or command uses them.
 """
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
+import json
+import logging
+import os
+import signal
+import sys
+from dataclasses import dataclass, field
+from typing import Any
+
+from cell.clock import Clock, MonotonicClock
+from cell.config import CellConfig, ConfigError, DeviceConfig
+from cell.controller import CellController
+from cell.hal import Camera, PatternScreen, Plc, Robot
+from cell.inspection import PatternsOnlyInspector, RecipeBook
+from cell.status import CellStatus
+
+log = logging.getLogger(__name__)
+
 # Subcommands of ``cell``: modules exposing ``register(subparsers)``.
-COMMAND_MODULES: tuple[str, ...] = ("cell.cli.twin",)
+COMMAND_MODULES: tuple[str, ...] = ("cell.cli.twin", "cell.cli.demo")
 
 # ``cell twin NAME``: modules exposing ``add_arguments(parser)`` and ``run(args) -> int``.
 TWINS: dict[str, tuple[str, str]] = {}
+
+
+# ------------------------------------------------------------------------------ twin processes
+
+
+@dataclass
+class TwinProcess:
+    """A twin started as ``python -m cell twin NAME ...``; ``info`` is its first JSON line."""
+
+    name: str
+    process: asyncio.subprocess.Process
+    info: dict[str, Any]
+
+    @classmethod
+    async def start(
+        cls, name: str, args: tuple[str, ...] = (), timeout_s: float = 60.0
+    ) -> TwinProcess:
+        if name not in TWINS:
+            raise ConfigError(f"no twin named {name!r}; known: {sorted(TWINS)}")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        process = await asyncio.create_subprocess_exec(
+            sys.executable,
+            "-m",
+            "cell",
+            "twin",
+            name,
+            *args,
+            stdout=asyncio.subprocess.PIPE,
+            stderr=None,
+            env=env,
+        )
+        assert process.stdout is not None
+        try:
+            line = await asyncio.wait_for(process.stdout.readline(), timeout_s)
+            info = json.loads(line)
+        except (TimeoutError, ValueError) as exc:
+            process.kill()
+            await process.wait()
+            raise RuntimeError(f"twin {name!r} did not print its address: {exc!r}") from exc
+        log.info("twin %s started (pid %d): %s", name, process.pid, info)
+        return cls(name, process, info)
+
+    async def stop(self, timeout_s: float = 10.0) -> int:
+        if self.process.returncode is None:
+            with contextlib.suppress(ProcessLookupError):
+                self.process.send_signal(signal.SIGTERM)
+            try:
+                await asyncio.wait_for(self.process.wait(), timeout_s)
+            except TimeoutError:
+                self.process.kill()
+                await self.process.wait()
+        return self.process.returncode or 0
+
+
+# ------------------------------------------------------------------------------ the cell
+
+
+@dataclass
+class Cell:
+    config: CellConfig
+    status: CellStatus
+    controller: CellController
+    plc: Plc
+    screen: PatternScreen | None = None
+    camera: Camera | None = None
+    robot: Robot | None = None
+    twins: dict[str, TwinProcess] = field(default_factory=dict)
+
+    async def close(self) -> None:
+        for device in (self.robot, self.camera, self.screen, self.plc):
+            if device is not None:
+                with contextlib.suppress(Exception):
+                    await device.close()
+        for twin in self.twins.values():
+            await twin.stop()
+
+
+def _plc(dev: DeviceConfig, twin: TwinProcess | None) -> Plc:
+    from drivers.plc_modbus import ModbusPlc
+
+    host, port = str(dev.options.get("host", "127.0.0.1")), int(dev.options.get("port", 502))
+    if twin is not None:
+        host, port_text = str(twin.info["address"]).rsplit(":", 1)
+        port = int(port_text)
+    return ModbusPlc(host, port, timeout_s=float(dev.options.get("timeout_s", 1.0)))
+
+
+def _screen(dev: DeviceConfig, twin: TwinProcess | None) -> PatternScreen | None:
+    if dev.backend == "none":
+        return None
+    from drivers.screen_serial import SerialPatternScreen
+
+    url = str(twin.info["url"]) if twin is not None else str(dev.options.get("url", ""))
+    if not url:
+        raise ConfigError(f"devices.screen.url: empty and no twin spawned ({dev})")
+    return SerialPatternScreen(url, timeout_s=float(dev.options.get("timeout_s", 1.0)))
+
+
+async def build_cell(
+    config: CellConfig,
+    *,
+    twin_args: dict[str, tuple[str, ...]] | None = None,
+    clock: Clock | None = None,
+    auto_start: bool = False,
+) -> Cell:
+    """Start the configured twins, connect the drivers, and assemble the controller.
+
+    ``twin_args`` adds command-line arguments per twin (e.g. how many parts the PLC twin feeds).
+    On any failure everything started so far is stopped again.
+    """
+    clock = clock or MonotonicClock()
+    twins: dict[str, TwinProcess] = {}
+    connected: list[Any] = []
+    try:
+        for name, dev in config.devices.items():
+            if dev.twin.spawn and dev.backend != "none":
+                extra = (twin_args or {}).get(name, ())
+                twins[name] = await TwinProcess.start(name, ("--port", "0", *dev.twin.args, *extra))
+        if config.devices["plc"].backend == "none":
+            raise ConfigError(f"{config.source}: devices.plc: a cell needs its PLC")
+        plc = _plc(config.devices["plc"], twins.get("plc"))
+        screen = _screen(config.devices["screen"], twins.get("screen"))
+        for name, dev in config.devices.items():
+            if name in ("camera", "robot") and dev.backend != "none":
+                raise ConfigError(
+                    f"{config.source}: devices.{name}.backend {dev.backend!r}: not available yet"
+                )
+        for device in (plc, screen):
+            if device is not None:
+                await device.connect()
+                connected.append(device)
+        recipes = RecipeBook.from_dir(config.recipes_dir)
+        status = CellStatus()
+        inspector = PatternsOnlyInspector(screen, recipes, clock)
+        controller = CellController(
+            plc, inspector, status, clock, config.cell, auto_start=auto_start
+        )
+        return Cell(config, status, controller, plc, screen, twins=twins)
+    except BaseException:
+        for device in connected:
+            with contextlib.suppress(Exception):
+                await device.close()
+        for twin in twins.values():
+            await twin.stop()
+        raise
