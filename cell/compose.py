@@ -27,7 +27,7 @@ from cell.status import CellStatus
 log = logging.getLogger(__name__)
 
 # Subcommands of ``cell``: modules exposing ``register(subparsers)``.
-COMMAND_MODULES: tuple[str, ...] = ("cell.cli.twin", "cell.cli.demo")
+COMMAND_MODULES: tuple[str, ...] = ("cell.cli.twin", "cell.cli.demo", "sim.study.cli")
 
 # ``cell twin NAME``: modules exposing ``add_arguments(parser)`` and ``run(args) -> int``.
 TWINS: dict[str, tuple[str, str]] = {}

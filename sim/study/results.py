@@ -1,0 +1,143 @@
+"""The study's result table, DIR/success.csv: columns, row keys, safe appends, resumption.
+
+The file is appended one chunk at a time by the one process that collects results (never by
+the workers), each chunk in a single write followed by flush and fsync, so an interruption
+leaves at most an unterminated last line; :func:`read_rows` cuts such a line off before a run
+resumes. A row is identified by its :func:`row_key` (the scene's sweep coordinates and the
+defect kind); rows already present are never recomputed nor written twice.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+COLUMNS: tuple[str, ...] = (
+    "material",
+    "pattern",
+    "rog_mm",
+    "levels",
+    "px_per_mm",
+    "view_deg",
+    "light_deg",
+    "defect",
+    "success_rate",
+    "raw_ratio",
+    "diff_pixels",
+    "expected_pixels",
+    "quality",
+    "engine",
+    "width_px",
+    "height_px",
+    "golden_mean_dn",
+    "golden_saturated",
+)
+FLOAT_COLUMNS = frozenset(
+    {
+        "rog_mm",
+        "px_per_mm",
+        "view_deg",
+        "light_deg",
+        "success_rate",
+        "raw_ratio",
+        "expected_pixels",
+        "golden_mean_dn",
+        "golden_saturated",
+    }
+)
+INT_COLUMNS = frozenset({"levels", "diff_pixels", "width_px", "height_px"})
+
+RowKey = tuple[str, str, float, int, float, float, float, str]
+
+CSV_NAME = "success.csv"
+RUNS_NAME = "runs.jsonl"  # one JSON line per run: command, timing, machine
+
+
+def row_key(row: Mapping[str, Any]) -> RowKey:
+    """What identifies a result: the sweep coordinates and the defect kind (floats rounded so
+    that a value read back from the CSV matches the one the sweep produced)."""
+    return (
+        str(row["material"]),
+        str(row["pattern"]),
+        round(float(row["rog_mm"]), 6),
+        int(row["levels"]),
+        round(float(row["px_per_mm"]), 6),
+        round(float(row["view_deg"]), 6),
+        round(float(row["light_deg"]), 6),
+        str(row["defect"]),
+    )
+
+
+def _typed(row: Mapping[str, str]) -> dict[str, Any]:
+    out: dict[str, Any] = dict(row)
+    for c in FLOAT_COLUMNS & row.keys():
+        out[c] = float(row[c])
+    for c in INT_COLUMNS & row.keys():
+        out[c] = int(row[c])
+    return out
+
+
+def _cut_unterminated_line(path: Path) -> None:
+    """Drop a last line an interrupted write left without its newline."""
+    with path.open("rb+") as f:
+        f.seek(0, os.SEEK_END)
+        size = f.tell()
+        if size == 0:
+            return
+        f.seek(size - 1)
+        if f.read(1) == b"\n":
+            return
+        # Search backwards for the last complete line (files are small enough to read whole).
+        f.seek(0)
+        data = f.read()
+        f.truncate(data.rfind(b"\n") + 1)
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows of a success.csv, typed, first occurrence of each key only; [] if absent."""
+    if not path.exists():
+        return []
+    _cut_unterminated_line(path)
+    rows: list[dict[str, Any]] = []
+    seen: set[RowKey] = set()
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        missing = set(COLUMNS) - set(reader.fieldnames or ())
+        if reader.fieldnames and missing:
+            raise ValueError(f"{path} is not a study table (missing columns {sorted(missing)})")
+        for raw in reader:
+            row = _typed(raw)
+            key = row_key(row)
+            if key not in seen:
+                seen.add(key)
+                rows.append(row)
+    return rows
+
+
+def _format(value: Any) -> str:
+    if isinstance(value, float):
+        return repr(round(value, 9))
+    return str(value)
+
+
+def append_rows(path: Path, rows: Iterable[Mapping[str, Any]]) -> int:
+    """Append rows in one write (header first if the file is new or empty); returns the count."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    new = not path.exists() or path.stat().st_size == 0
+    if new:
+        writer.writerow(COLUMNS)
+    n = 0
+    for row in rows:
+        writer.writerow([_format(row[c]) for c in COLUMNS])
+        n += 1
+    if n or new:
+        with path.open("a", newline="") as f:
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+    return n

@@ -1,0 +1,318 @@
+"""Run a study sweep on Dask and collect DIR/success.csv, resumably.
+
+Work is cut into chunks of cases that share material, lighting, scale and viewing angle (so all
+their images have the same size and a batching engine can render them together); a worker
+renders each case's golden image once and compares the requested defect kinds against it. Each
+worker process builds its engine once, on its first chunk, and reuses it (module global: one
+engine per process, one thread per process).
+
+By default a LocalCluster of this machine's cores runs the chunks (processes, one thread each);
+``scheduler="tcp://HOST:PORT"`` sends them to an existing cluster whose workers have this
+package installed. ``workers=0`` runs in this process without Dask (debugging, tiny subsets).
+Only this collecting process writes the CSV, as chunks finish (see :mod:`sim.study.results`).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import platform
+import random
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import asdict, dataclass, replace
+from itertools import groupby
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim.camera.engines import get_engine
+from sim.camera.scene import DefectKind, Engine, Scene
+from sim.study import metric, results
+from sim.study.sweep import Case, Sweep
+
+CSV_NAME = results.CSV_NAME
+RUNS_NAME = results.RUNS_NAME
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """Cases one worker task renders and compares."""
+
+    index: int
+    cases: tuple[Case, ...]
+    engine: str
+    quality: str
+
+    @property
+    def images(self) -> int:
+        return sum(c.images for c in self.cases)
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    rows_total: int  # rows the sweep asks for
+    rows_skipped: int  # already in the CSV
+    rows_written: int
+    chunks: int
+    images: int  # images rendered by this run
+    wall_s: float
+
+
+# ----------------------------------------------------------------------------- worker side
+
+_ENGINES: dict[tuple[str, str], Engine] = {}
+
+
+def _worker_engine(name: str, quality: str) -> Engine:
+    key = (name, quality)
+    if key not in _ENGINES:
+        _ENGINES[key] = get_engine(name, quality)
+    return _ENGINES[key]
+
+
+def _render_all(engine: Engine, scenes: Sequence[Scene]) -> list[np.ndarray]:
+    batch = getattr(engine, "render_batch", None)
+    if callable(batch):
+        return list(batch(list(scenes)))
+    return [engine.render(s) for s in scenes]
+
+
+def to_dn(radiance: np.ndarray) -> np.ndarray:
+    """What the study's camera records: 8-bit, ideal (no noise), saturating at full scale."""
+    sensor = importlib.import_module("sim.camera.sensor")  # TODO: direct import once it lands
+    return sensor.quantise(radiance, bits=8)
+
+
+def defect_area_mm2(kind: DefectKind, size_mm: float) -> float:
+    plate = importlib.import_module("sim.camera.plate")
+    return float(plate.defect_area_mm2(kind, size_mm))
+
+
+def compute_chunk(chunk: Chunk) -> list[dict[str, Any]]:
+    """Render and compare one chunk; returns its CSV rows. Runs on a worker."""
+    engine = _worker_engine(chunk.engine, chunk.quality)
+    scenes: list[Scene] = []
+    for case in chunk.cases:
+        scenes.append(case.scene())
+        scenes.extend(case.scene(d) for d in case.defects)
+    images = iter(_render_all(engine, scenes))
+    rows: list[dict[str, Any]] = []
+    for case in chunk.cases:
+        golden_scene = case.scene()
+        golden = to_dn(next(images))
+        full = np.iinfo(golden.dtype).max
+        for d in case.defects:
+            defective = to_dn(next(images))
+            s = metric.success(
+                golden,
+                defective,
+                area_mm2=defect_area_mm2(d, golden_scene.defects.size_mm),
+                px_per_mm=case.px_per_mm,
+            )
+            rows.append(
+                {
+                    "material": case.material,
+                    "pattern": case.config.pattern,
+                    "rog_mm": case.config.rog_mm,
+                    "levels": case.config.levels,
+                    "px_per_mm": case.px_per_mm,
+                    "view_deg": case.view_deg,
+                    "light_deg": case.light_deg,
+                    "defect": d,
+                    "success_rate": s.success_rate,
+                    "raw_ratio": s.raw_ratio,
+                    "diff_pixels": s.diff_pixels,
+                    "expected_pixels": s.expected_pixels,
+                    "quality": chunk.quality,
+                    "engine": chunk.engine,
+                    "width_px": golden.shape[1],
+                    "height_px": golden.shape[0],
+                    "golden_mean_dn": float(golden.mean()) if golden.size else 0.0,
+                    "golden_saturated": float(np.mean(golden.max(axis=-1) >= full))
+                    if golden.size
+                    else 0.0,
+                }
+            )
+    return rows
+
+
+# --------------------------------------------------------------------------- planning
+
+
+def _case_key(case: Case, defect: str) -> results.RowKey:
+    c = case.config
+    return results.row_key(
+        {
+            "material": case.material,
+            "pattern": c.pattern,
+            "rog_mm": c.rog_mm,
+            "levels": c.levels,
+            "px_per_mm": case.px_per_mm,
+            "view_deg": case.view_deg,
+            "light_deg": case.light_deg,
+            "defect": defect,
+        }
+    )
+
+
+def pending_cases(cases: Iterable[Case], done: set[results.RowKey]) -> Iterator[Case]:
+    """The cases still to compute, each with only its defect kinds not yet in the table."""
+    for case in cases:
+        todo = tuple(d for d in case.defects if _case_key(case, d) not in done)
+        if todo:
+            yield replace(case, defects=todo)
+
+
+def plan_chunks(
+    cases: Iterable[Case], engine: str, quality: str, max_cases: int = 10, seed: int = 0
+) -> list[Chunk]:
+    """Group cases into chunks of at most ``max_cases`` with one image size each, in a seeded
+    shuffled order so the progress bar's rate (and ETA) is representative from the start."""
+
+    def group(c: Case) -> tuple[Any, ...]:
+        return (c.material, c.config, c.px_per_mm, c.view_deg)
+
+    groups: list[tuple[Case, ...]] = []
+    for _, members in groupby(sorted(cases, key=group), key=group):
+        items = tuple(members)
+        groups.extend(items[i : i + max_cases] for i in range(0, len(items), max_cases))
+    random.Random(seed).shuffle(groups)
+    return [Chunk(i, g, engine, quality) for i, g in enumerate(groups)]
+
+
+# ----------------------------------------------------------------------------- the run
+
+
+def _machine() -> dict[str, Any]:
+    return {
+        "host": platform.node(),
+        "cpu": platform.processor() or platform.machine(),
+        "cores": len(os.sched_getaffinity(0)),
+        "python": platform.python_version(),
+    }
+
+
+def default_workers() -> int:
+    return len(os.sched_getaffinity(0))
+
+
+def _check_table(rows: list[dict[str, Any]], engine: str, quality: str, path: Path) -> None:
+    others = {(r["engine"], r["quality"]) for r in rows} - {(engine, quality)}
+    if others:
+        found = ", ".join(f"{e}/{q}" for e, q in sorted(others))
+        raise ValueError(
+            f"{path} holds results of {found}; this run is {engine}/{quality}. "
+            "Use another --out directory so one table never mixes engines or presets."
+        )
+
+
+def run_study(
+    sweep: Sweep,
+    out_dir: Path,
+    *,
+    engine: str = "gl",
+    quality: str = "standard",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    max_cases_per_chunk: int = 10,
+    on_chunk: Callable[[Chunk, int], None] | None = None,
+) -> RunSummary:
+    """Compute every row of ``sweep`` not yet in ``out_dir/success.csv`` and append it.
+
+    ``on_chunk(chunk, rows_written)`` is called after each chunk is safely on disk (tests use it
+    to interrupt a run). Interrupting (Ctrl-C) keeps every finished chunk.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / CSV_NAME
+    existing = results.read_rows(path)
+    _check_table(existing, engine, quality, path)
+    done = {results.row_key(r) for r in existing}
+    todo = list(pending_cases(sweep.cases(), done))
+    chunks = plan_chunks(todo, engine, quality, max_cases_per_chunk)
+    rows_todo = sum(len(c.defects) for c in todo)
+    images = sum(ch.images for ch in chunks)
+    started = time.time()
+    t0 = time.perf_counter()
+    written = 0
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=images, unit="img", desc="study", disable=not progress, dynamic_ncols=True)
+
+    def collect(chunk: Chunk, rows: list[dict[str, Any]]) -> None:
+        nonlocal written
+        fresh = [r for r in rows if results.row_key(r) not in done]
+        written += results.append_rows(path, fresh)
+        done.update(results.row_key(r) for r in fresh)
+        bar.update(chunk.images)
+        if on_chunk is not None:
+            on_chunk(chunk, written)
+
+    try:
+        if not chunks:
+            pass
+        elif workers == 0 and scheduler is None:
+            for chunk in chunks:
+                collect(chunk, compute_chunk(chunk))
+        else:
+            _run_on_dask(chunks, collect, workers, scheduler)
+    finally:
+        bar.close()
+        wall = time.perf_counter() - t0
+        record = {
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(started)),
+            "wall_s": round(wall, 3),
+            "engine": engine,
+            "quality": quality,
+            "workers": workers if workers is not None else default_workers(),
+            "scheduler": scheduler,
+            "sweep": asdict(sweep),
+            "rows_total": sweep.row_count,
+            "rows_skipped": sweep.row_count - rows_todo,
+            "rows_written": written,
+            "images_planned": images,
+            "complete": written == rows_todo,
+            "machine": _machine(),
+        }
+        with (out_dir / RUNS_NAME).open("a") as f:
+            f.write(json.dumps(record) + "\n")
+    return RunSummary(
+        sweep.row_count, sweep.row_count - rows_todo, written, len(chunks), images, wall
+    )
+
+
+def _run_on_dask(
+    chunks: list[Chunk],
+    collect: Callable[[Chunk, list[dict[str, Any]]], None],
+    workers: int | None,
+    scheduler: str | None,
+) -> None:
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(
+            n_workers=workers or default_workers(),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        )
+    client = Client(cluster if cluster is not None else scheduler)
+    try:
+        futures = client.map(compute_chunk, chunks, pure=False)
+        by_key = {f.key: ch for f, ch in zip(futures, chunks, strict=True)}
+        try:
+            for fut in as_completed(futures):
+                collect(by_key[fut.key], fut.result())
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
