@@ -32,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = ("cell.cli.twin", "cell.cli.demo", "sim.study
 # ``cell twin NAME``: modules exposing ``add_arguments(parser)`` and ``run(args) -> int``.
 TWINS: dict[str, tuple[str, str]] = {}
 TWINS["screen"] = ("sim.screen.standalone", "pattern screen firmware on a pty and socket://")
+TWINS["plc"] = ("sim.plc.standalone", "line PLC (conveyor, gate, handshake) on Modbus TCP")
 
 
 # ------------------------------------------------------------------------------ twin processes
