@@ -1,0 +1,1 @@
+"""Image comparison with a golden reference: variation model, registration, blobs."""

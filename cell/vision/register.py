@@ -1,0 +1,133 @@
+"""Registration of an inspected image to its golden mean: a sub-pixel translation and a quality.
+
+Coarse to fine: phase correlation (OpenCV) on a 4x reduced grey image finds the shift anywhere
+in the search range cheaply; phase correlation on a full-resolution central window refines it;
+ECC (``findTransformECC``, translation only) then removes the sub-pixel bias that phase
+correlation's peak centroid leaves (about 0.2 px on structured-light images). The quality is
+ECC's correlation coefficient (1 = identical up to the shift, near 0 = unrelated); where ECC does
+not converge (it raises instead of returning a status), the phase-correlation response is used.
+The caller gates on the quality: an image below the gate is "unalignable", not defective.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Registration:
+    dx_px: float
+    dy_px: float
+    quality: float
+
+    @property
+    def shift_px(self) -> float:
+        return float(np.hypot(self.dx_px, self.dy_px))
+
+
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """Channel mean as float32 (the registration template uses the same weights)."""
+    if image.ndim == 3 and image.shape[2] > 1:
+        return cv2.transform(image, np.full((1, image.shape[2]), 1.0 / image.shape[2])).astype(
+            np.float32
+        )
+    return np.asarray(image if image.ndim == 2 else image[..., 0], dtype=np.float32)
+
+
+def _phase(ref: np.ndarray, img: np.ndarray) -> tuple[float, float, float]:
+    window = cv2.createHanningWindow(ref.shape[::-1], cv2.CV_32F)
+    (dx, dy), response = cv2.phaseCorrelate(ref, img, window)
+    return float(dx), float(dy), float(response)
+
+
+@dataclass(frozen=True)
+class Template:
+    """A reference prepared once for many registrations: grey image and its 4x reduction."""
+
+    grey: np.ndarray
+    small: np.ndarray | None
+
+    @staticmethod
+    def of(reference: np.ndarray) -> Template:
+        grey = to_grey(reference)
+        h, w = grey.shape
+        small = (
+            cv2.resize(grey, (w // 4, h // 4), interpolation=cv2.INTER_AREA)
+            if min(h, w) >= 128
+            else None
+        )
+        return Template(grey, small)
+
+
+def register(
+    reference: np.ndarray | Template, image: np.ndarray, window_px: int = 256
+) -> Registration:
+    """Shift of ``image`` relative to ``reference`` (both (H, W) or (H, W, C), same size).
+
+    ``reference`` may be the float mean of a variation model, or a prepared :class:`Template`.
+    A positive dx means the image's content sits to the right of the reference's.
+    """
+    tpl = reference if isinstance(reference, Template) else Template.of(reference)
+    ref = tpl.grey
+    if ref.shape != image.shape[:2]:
+        raise ValueError(f"sizes differ: reference {ref.shape}, image {image.shape[:2]}")
+    h, w = ref.shape
+    if tpl.small is not None:
+        # Reduce before converting to grey: resizing 8-bit RGB is cheaper than float grey.
+        small = to_grey(cv2.resize(image, tpl.small.shape[::-1], interpolation=cv2.INTER_AREA))
+        cdx, cdy, _ = _phase(tpl.small, small)
+        cdx, cdy = 4 * cdx, 4 * cdy
+    else:
+        cdx = cdy = 0.0
+    # Fine: a central window of the reference against the image window moved by the coarse shift.
+    win = min(window_px, h, w)
+    y0, x0 = (h - win) // 2, (w - win) // 2
+    sx, sy = round(cdx), round(cdy)
+    ix0 = int(np.clip(x0 + sx, 0, w - win))
+    iy0 = int(np.clip(y0 + sy, 0, h - win))
+    img_win = to_grey(image[iy0 : iy0 + win, ix0 : ix0 + win])
+    ref_win = ref[y0 : y0 + win, x0 : x0 + win]
+    fdx, fdy, response = _phase(ref_win, img_win)
+    dx, dy = ix0 - x0 + fdx, iy0 - y0 + fdy
+    refined = _ecc(ref, image, (x0, y0, win), dx, dy)
+    if refined is None:
+        return Registration(dx_px=dx, dy_px=dy, quality=min(1.0, response))
+    return Registration(*refined)
+
+
+def _ecc(
+    ref: np.ndarray, img: np.ndarray, window: tuple[int, int, int], dx: float, dy: float
+) -> tuple[float, float, float] | None:
+    """ECC refinement on the window; None where it does not converge."""
+    x0, y0, win = window
+    h, w = img.shape[:2]
+    # Cut the image window with an integer offset so the warp stays small and inside the image.
+    ox = int(np.clip(x0 + round(dx), 0, w - win))
+    oy = int(np.clip(y0 + round(dy), 0, h - win))
+    warp = np.float32([[1, 0, dx - (ox - x0)], [0, 1, dy - (oy - y0)]])
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 1e-4)
+    try:
+        cc, warp = cv2.findTransformECC(
+            ref[y0 : y0 + win, x0 : x0 + win],
+            to_grey(img[oy : oy + win, ox : ox + win]),
+            warp,
+            cv2.MOTION_TRANSLATION,
+            criteria,
+            None,
+            1,
+        )
+    except cv2.error:
+        return None
+    if not np.isfinite(cc) or abs(float(warp[0, 2])) > win / 4 or abs(float(warp[1, 2])) > win / 4:
+        return None
+    return ox - x0 + float(warp[0, 2]), oy - y0 + float(warp[1, 2]), float(cc)
+
+
+def align(image: np.ndarray, reg: Registration) -> np.ndarray:
+    """Move ``image`` back onto the reference grid (bilinear); uncovered borders copy the edge."""
+    m = np.float32([[1, 0, -reg.dx_px], [0, 1, -reg.dy_px]])
+    h, w = image.shape[:2]
+    return cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)

@@ -1,0 +1,86 @@
+import cv2
+import numpy as np
+import pytest
+
+from cell.vision import compare as cmp
+from cell.vision.register import register
+from cell.vision.variation import ThresholdModel, VariationModel, teach
+
+
+def textured(shape=(300, 320), seed=0):
+    """A smooth pattern-like texture (blurred noise), uint8 RGB."""
+    rng = np.random.default_rng(seed)
+    base = rng.uniform(0, 255, (shape[0] // 6 + 2, shape[1] // 6 + 2, 3)).astype(np.float32)
+    big = cv2.resize(base, (shape[1] + 12, shape[0] + 12), interpolation=cv2.INTER_CUBIC)
+    return np.clip(big, 0, 255)
+
+
+def shifted(img, dx, dy, noise=0.0, seed=1):
+    m = np.float32([[1, 0, dx], [0, 1, dy]])
+    out = cv2.warpAffine(img, m, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR)
+    out = out[6:-6, 6:-6]
+    if noise:
+        out = out + np.random.default_rng(seed).normal(0, noise, out.shape)
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    tex = textured()
+    goods = [shifted(tex, 0, 0, noise=1.5, seed=s) for s in range(6)]
+    return tex, teach(goods, ThresholdModel())
+
+
+def test_registration_finds_subpixel_shift(scene):
+    tex, model = scene
+    img = shifted(tex, 2.3, -1.6, noise=1.0)
+    reg = register(model.mean, img)
+    assert reg.dx_px == pytest.approx(2.3, abs=0.15)
+    assert reg.dy_px == pytest.approx(-1.6, abs=0.15)
+    assert reg.quality > 0.3
+
+
+def test_good_part_is_clean_and_defect_is_found(scene):
+    tex, model = scene
+    assert not cmp.compare(model, shifted(tex, 1.2, 0.7, noise=1.5, seed=9)).defective
+    bad = shifted(tex, 1.2, 0.7, noise=1.5, seed=9)
+    bad[140:146, 200:206] = np.clip(bad[140:146, 200:206].astype(int) + 80, 0, 255).astype(np.uint8)
+    bad[60:65, 60:65] = 0
+    result = cmp.compare(model, bad)
+    assert result.defective
+    polarities = sorted(b.polarity for b in result.blobs)
+    assert polarities == ["bright", "dark"]
+    bright = next(b for b in result.blobs if b.polarity == "bright")
+    assert bright.centroid_px[0] == pytest.approx(203 - 1.2, abs=1.5)
+    assert bright.centroid_px[1] == pytest.approx(143 - 0.7, abs=1.5)
+
+
+def test_unrelated_image_is_unalignable_not_defective(scene):
+    _, model = scene
+    other = np.random.default_rng(5).integers(0, 255, model.shape, dtype=np.uint8)
+    result = cmp.compare(model, other)
+    assert result.unalignable and not result.defective
+    assert "quality" in result.reason
+
+
+def test_variation_model_round_trips(tmp_path, scene):
+    _, model = scene
+    model.save(tmp_path / "ref.npz")
+    again = VariationModel.load(tmp_path / "ref.npz")
+    assert again.version == model.version and np.array_equal(again.upper, model.upper)
+
+
+def test_thresholds_must_be_sane():
+    with pytest.raises(ValueError, match="abs_dark"):
+        ThresholdModel(abs_dark=-1)
+    with pytest.raises(ValueError, match="at least 2"):
+        teach([np.zeros((4, 4), np.uint8)])
+
+
+def test_overlay_marks_blobs(scene):
+    tex, model = scene
+    bad = shifted(tex, 0, 0)
+    bad[100:108, 100:108] = 255
+    result = cmp.compare(model, bad)
+    pic = cmp.overlay(bad, result)
+    assert pic.shape == (*bad.shape[:2], 3) and (pic != bad).any()
