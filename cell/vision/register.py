@@ -107,7 +107,7 @@ def _ecc(
     # Cut the image window with an integer offset so the warp stays small and inside the image.
     ox = int(np.clip(x0 + round(dx), 0, w - win))
     oy = int(np.clip(y0 + round(dy), 0, h - win))
-    warp = np.float32([[1, 0, dx - (ox - x0)], [0, 1, dy - (oy - y0)]])
+    warp = np.array([[1, 0, dx - (ox - x0)], [0, 1, dy - (oy - y0)]], dtype=np.float32)
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 1e-4)
     try:
         cc, warp = cv2.findTransformECC(
@@ -116,8 +116,6 @@ def _ecc(
             warp,
             cv2.MOTION_TRANSLATION,
             criteria,
-            None,
-            1,
         )
     except cv2.error:
         return None
@@ -128,6 +126,6 @@ def _ecc(
 
 def align(image: np.ndarray, reg: Registration) -> np.ndarray:
     """Move ``image`` back onto the reference grid (bilinear); uncovered borders copy the edge."""
-    m = np.float32([[1, 0, -reg.dx_px], [0, 1, -reg.dy_px]])
+    m = np.array([[1, 0, -reg.dx_px], [0, 1, -reg.dy_px]], dtype=np.float32)
     h, w = image.shape[:2]
     return cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
