@@ -107,21 +107,22 @@ def _ecc(
     # Cut the image window with an integer offset so the warp stays small and inside the image.
     ox = int(np.clip(x0 + round(dx), 0, w - win))
     oy = int(np.clip(y0 + round(dy), 0, h - win))
-    warp = np.array([[1, 0, dx - (ox - x0)], [0, 1, dy - (oy - y0)]], dtype=np.float32)
+    init = np.array([[1, 0, dx - (ox - x0)], [0, 1, dy - (oy - y0)]], dtype=np.float32)
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 1e-4)
     try:
         cc, warp = cv2.findTransformECC(
             ref[y0 : y0 + win, x0 : x0 + win],
             to_grey(img[oy : oy + win, ox : ox + win]),
-            warp,
+            init,
             cv2.MOTION_TRANSLATION,
             criteria,
         )
     except cv2.error:
         return None
-    if not np.isfinite(cc) or abs(float(warp[0, 2])) > win / 4 or abs(float(warp[1, 2])) > win / 4:
+    tx, ty = float(np.asarray(warp)[0, 2]), float(np.asarray(warp)[1, 2])
+    if not np.isfinite(cc) or abs(tx) > win / 4 or abs(ty) > win / 4:
         return None
-    return ox - x0 + float(warp[0, 2]), oy - y0 + float(warp[1, 2]), float(cc)
+    return ox - x0 + tx, oy - y0 + ty, float(cc)
 
 
 def align(image: np.ndarray, reg: Registration) -> np.ndarray:
