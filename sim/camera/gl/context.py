@@ -93,11 +93,11 @@ def make_program_cache(shader_dir: Path = SHADER_DIR) -> Any:
     from OpenGL import contextdata
     from pyrender import shader_program as sp
 
-    class _Program(sp.ShaderProgram):  # type: ignore[misc, name-defined]
+    class _Program(sp.ShaderProgram):
         def _load(self, shader_filename: str) -> str:
             return preprocess(Path(shader_filename), self.defines)
 
-    class _Cache(sp.ShaderProgramCache):  # type: ignore[misc, name-defined]
+    class _Cache(sp.ShaderProgramCache):
         def get_program(
             self,
             vertex_shader: str,

@@ -67,9 +67,9 @@ def pack(scenes: list[Scene], full_path: bool | None = None) -> Packed:
     cmax = max(t.shape[1] for t in tables)
     pattern = np.zeros((len(tables), rmax, cmax, 4), np.float32)
     sat = np.zeros((len(tables), rmax + 1, cmax + 1, 4), np.float32)
-    for i, t in enumerate(tables):
-        pattern[i, : t.shape[0], : t.shape[1], :3] = t
-        sat[i, : t.shape[0] + 1, : t.shape[1] + 1, :3] = summed_area(t)
+    for i, table in enumerate(tables):
+        pattern[i, : table.shape[0], : table.shape[1], :3] = table
+        sat[i, : table.shape[0] + 1, : table.shape[1] + 1, :3] = summed_area(table)
 
     explicit = [s.defects.positions_mm for s in scenes if s.defects.positions_mm is not None]
     npos = max((len(p) for p in explicit), default=0)
