@@ -57,8 +57,8 @@ def judge(cell: PlcOutputs) -> tuple[CellVerdict, str | None]:
         if cell.last_result in (PlcResult.NONE, PlcResult.OK):
             return "OK", None
         return "INVALID", f"result_ok bit but last_result={cell.last_result.name}"
-    if cell.result_nok:
-        return "NOK", None
+    if cell.result_nok:  # a cell may flag INCOMPLETE as nok plus the register
+        return ("INCOMPLETE" if cell.last_result == PlcResult.INCOMPLETE else "NOK"), None
     if cell.last_result == PlcResult.INCOMPLETE:
         return "INCOMPLETE", None
     return "INVALID", "neither result bit"
