@@ -11,10 +11,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-import yaml
-
 from cell.clock import Clock
-from cell.hal import PATTERN_KINDS, DeviceError, PatternScreen, PatternSpec
+from cell.hal import DeviceError, PatternScreen, PatternSpec
+from cell.recipe.schema import Recipe, load_recipe
 from cell.status import Verdict
 
 
@@ -37,78 +36,38 @@ class Inspector(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class RecipeSummary:
-    """The part of a recipe the controller itself needs (the recipe engine reads the rest)."""
-
-    recipe_id: int
-    name: str
-    version: int
-    brightness_pct: float
-    patterns: tuple[PatternSpec, ...]
-    captures: int
-    path: Path
+def screen_pattern(recipe: Recipe, projector_px_per_mm: float) -> PatternSpec:
+    """The pattern the screen generates for a recipe: regions of ``rog_mm`` on the part are
+    ``rog_mm * projector_px_per_mm`` projector pixels (at least one)."""
+    p = recipe.pattern
+    cell_px = max(1, round(p.rog_mm * projector_px_per_mm))
+    return PatternSpec(kind=p.kind, cell_px=cell_px, levels=p.levels, colour=p.colour)
 
 
 class RecipeBookError(ValueError):
     pass
 
 
-def load_recipe_summary(path: Path) -> RecipeSummary:
-    """Read id, name, version, pattern and number of captures from a recipe file."""
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise RecipeBookError(f"{path}: cannot read recipe: {exc}") from exc
-    if not isinstance(data, dict):
-        raise RecipeBookError(f"{path}: a recipe is a mapping")
-    try:
-        pattern = data["pattern"]
-        kind = pattern["kind"]
-        if kind not in PATTERN_KINDS:
-            raise RecipeBookError(f"{path}: pattern.kind {kind!r} is not one of {PATTERN_KINDS}")
-        spec = PatternSpec(
-            kind=kind,
-            cell_px=int(pattern.get("cell_px", 8)),
-            levels=int(pattern.get("levels", 2)),
-            colour=bool(pattern.get("colour", True)),
-        )
-        captures = data.get("captures", [])
-        return RecipeSummary(
-            recipe_id=int(data["id"]),
-            name=str(data["name"]),
-            version=int(data.get("version", 1)),
-            brightness_pct=float(pattern.get("brightness_pct", 100.0)),
-            patterns=(spec,),
-            captures=len(captures) if isinstance(captures, list) else 0,
-            path=path,
-        )
-    except (KeyError, TypeError, ValueError) as exc:
-        if isinstance(exc, RecipeBookError):
-            raise
-        raise RecipeBookError(f"{path}: missing or bad field: {exc}") from exc
-
-
 class RecipeBook:
-    """Recipes by the id the PLC requests (input register 0)."""
+    """Recipes by the id the PLC requests (input register 0). Every file is validated when the
+    book is loaded, so a bad recipe is refused before the cell starts."""
 
-    def __init__(self, recipes: dict[int, RecipeSummary]) -> None:
+    def __init__(self, recipes: dict[int, Recipe]) -> None:
         self._by_id = recipes
 
     @classmethod
     def from_dir(cls, directory: Path) -> RecipeBook:
-        recipes: dict[int, RecipeSummary] = {}
+        recipes: dict[int, Recipe] = {}
         for path in sorted(directory.glob("*.yaml")):
-            summary = load_recipe_summary(path)
-            if summary.recipe_id in recipes:
+            recipe = load_recipe(path)
+            if recipe.id in recipes:
                 raise RecipeBookError(
-                    f"{path}: recipe id {summary.recipe_id} is also used by "
-                    f"{recipes[summary.recipe_id].path}"
+                    f"{path}: recipe id {recipe.id} is also used by {recipes[recipe.id].source}"
                 )
-            recipes[summary.recipe_id] = summary
+            recipes[recipe.id] = recipe
         return cls(recipes)
 
-    def get(self, recipe_id: int) -> RecipeSummary | None:
+    def get(self, recipe_id: int) -> Recipe | None:
         return self._by_id.get(recipe_id)
 
     def ids(self) -> list[int]:
@@ -123,12 +82,12 @@ class PatternsOnlyInspector:
         screen: PatternScreen | None,
         recipes: RecipeBook,
         clock: Clock,
-        settle_s: float = 0.05,
+        projector_px_per_mm: float = 40.0,
     ) -> None:
         self._screen = screen
         self._recipes = recipes
         self._clock = clock
-        self._settle_s = settle_s
+        self._projector_px_per_mm = projector_px_per_mm
 
     async def inspect(self, part: PartInfo) -> Outcome:
         recipe = self._recipes.get(part.recipe_id)
@@ -141,12 +100,12 @@ class PatternsOnlyInspector:
             return Outcome(Verdict.INCOMPLETE, "no pattern screen, camera or robot configured")
         shown = 0
         try:
-            await self._screen.set_brightness(recipe.brightness_pct)
-            for _ in range(max(1, recipe.captures)):
-                for spec in recipe.patterns:
-                    await self._screen.show_pattern(spec)
-                    shown += 1
-                    await self._clock.sleep(self._settle_s)
+            spec = screen_pattern(recipe, self._projector_px_per_mm)
+            await self._screen.set_brightness(recipe.pattern.brightness_pct)
+            for capture in recipe.captures:
+                await self._screen.show_pattern(spec)
+                shown += 1
+                await self._clock.sleep(capture.settle_s)
             await self._screen.blank()
         except DeviceError as exc:
             return Outcome(Verdict.INCOMPLETE, f"pattern screen failed: {exc}", {"shown": shown})

@@ -1,0 +1,309 @@
+"""The recipe: what the cell does to every part of one kind. Schema ``cell-recipe/1``.
+
+A recipe is YAML (docs/recipes.md has the reference and an example). Loading checks every field
+and reports all problems at once, each with its line and field path, so a bad recipe is refused
+before anything moves. Values are then held in frozen dataclasses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cell.hal import PATTERN_KINDS, PatternKind, PixelFormat, Roi
+from cell.recipe.yamlnodes import Node, SchemaError, load
+
+SCHEMA = "cell-recipe/1"
+MATERIALS = ("metal", "dielectric")
+PIXEL_FORMATS = ("rgb8", "rgb12", "mono8", "mono12")
+
+
+@dataclass(frozen=True)
+class PartSpec:
+    mesh: str  # a path relative to the recipe, or "builtin:NAME"
+    material: str
+
+
+@dataclass(frozen=True)
+class PatternSettings:
+    kind: PatternKind
+    rog_mm: float  # side of one region of lighting on the part
+    levels: int
+    colour: bool = True
+    brightness_pct: float = 100.0
+
+
+@dataclass(frozen=True)
+class CameraDefaults:
+    exposure_us: float
+    gain_db: float = 0.0
+    pixel_format: PixelFormat = "rgb8"
+
+
+@dataclass(frozen=True)
+class Capture:
+    yaw_deg: float
+    pitch_deg: float
+    standoff_mm: float
+    roi: Roi | None = None
+    exposure_us: float | None = None
+    settle_s: float = 0.05
+
+
+@dataclass(frozen=True)
+class Detection:
+    abs_bright: float = 12.0
+    abs_dark: float = 12.0
+    var_bright: float = 4.0
+    var_dark: float = 4.0
+    min_quality: float = 0.3
+    max_shift_px: float = 40.0
+    min_area_px: int = 3
+    merge_distance_mm: float = 1.0
+
+
+@dataclass(frozen=True)
+class GoldenRef:
+    path: str  # folder relative to the recipe
+    version: str | None = None
+
+
+@dataclass(frozen=True)
+class Recipe:
+    id: int
+    name: str
+    version: int
+    part: PartSpec
+    pattern: PatternSettings
+    camera: CameraDefaults
+    captures: tuple[Capture, ...]
+    detection: Detection
+    golden: GoldenRef
+    source: Path | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def golden_dir(self) -> Path:
+        base = self.source.parent if self.source else Path.cwd()
+        return (base / self.golden.path).resolve()
+
+
+class _Checker:
+    """Collects problems while reading a Node tree."""
+
+    def __init__(self) -> None:
+        self.errors: list[str] = []
+
+    def fail(self, node: Node | None, path: str, msg: str) -> None:
+        where = f"line {node.line}: " if node is not None else ""
+        self.errors.append(f"{where}{path}: {msg}")
+
+    def mapping(self, node: Node | None, path: str, known: set[str]) -> dict[str, Node]:
+        if node is None or not isinstance(node.value, dict):
+            self.fail(node, path, "expected a mapping")
+            return {}
+        for key in sorted(set(node.value) - known):
+            self.fail(node.value[key], f"{path}.{key}", f"unknown field; known: {sorted(known)}")
+        return node.value
+
+    def number(
+        self,
+        m: dict[str, Node],
+        key: str,
+        path: str,
+        lo: float,
+        hi: float,
+        default: float | None = None,
+        integer: bool = False,
+    ) -> Any:
+        node = m.get(key)
+        if node is None:
+            if default is None:
+                self.fail(None, f"{path}.{key}", "required")
+            return default
+        v = node.value
+        ok = isinstance(v, int | float) and not isinstance(v, bool)
+        if ok and integer and int(v) != v:
+            ok = False
+        if not ok or not (lo <= v <= hi):
+            kind = "an integer" if integer else "a number"
+            self.fail(node, f"{path}.{key}", f"expected {kind} in [{lo}, {hi}], got {v!r}")
+            return default if default is not None else lo
+        return int(v) if integer else float(v)
+
+    def choice(
+        self,
+        m: dict[str, Node],
+        key: str,
+        path: str,
+        options: tuple[str, ...],
+        default: str | None = None,
+    ) -> str:
+        node = m.get(key)
+        if node is None:
+            if default is None:
+                self.fail(None, f"{path}.{key}", f"required, one of {list(options)}")
+            return default or options[0]
+        if node.value not in options:
+            self.fail(node, f"{path}.{key}", f"expected one of {list(options)}, got {node.value!r}")
+            return options[0]
+        return str(node.value)
+
+    def text(self, m: dict[str, Node], key: str, path: str, default: str | None = None) -> str:
+        node = m.get(key)
+        if node is None:
+            if default is None:
+                self.fail(None, f"{path}.{key}", "required")
+            return default or ""
+        if (
+            not isinstance(node.value, str | int)
+            or isinstance(node.value, bool)
+            or node.value == ""
+        ):
+            self.fail(node, f"{path}.{key}", f"expected text, got {node.value!r}")
+            return default or ""
+        return str(node.value)
+
+    def flag(self, m: dict[str, Node], key: str, path: str, default: bool) -> bool:
+        node = m.get(key)
+        if node is None:
+            return default
+        if not isinstance(node.value, bool):
+            self.fail(node, f"{path}.{key}", f"expected true or false, got {node.value!r}")
+            return default
+        return bool(node.value)
+
+
+def _roi(c: _Checker, node: Node | None, path: str) -> Roi | None:
+    if node is None or node.value is None:
+        return None
+    m = c.mapping(node, path, {"x_px", "y_px", "width_px", "height_px"})
+    big = 1 << 16
+    return Roi(
+        int(c.number(m, "x_px", path, 0, big, integer=True)),
+        int(c.number(m, "y_px", path, 0, big, integer=True)),
+        int(c.number(m, "width_px", path, 1, big, integer=True)),
+        int(c.number(m, "height_px", path, 1, big, integer=True)),
+    )
+
+
+def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
+    c = _Checker()
+    top = c.mapping(
+        root,
+        "recipe",
+        {
+            "schema",
+            "id",
+            "name",
+            "version",
+            "part",
+            "pattern",
+            "camera",
+            "captures",
+            "detection",
+            "golden",
+            "notes",
+            "plan",
+        },
+    )
+    schema = top.get("schema")
+    if schema is not None and schema.value != SCHEMA:
+        c.fail(schema, "schema", f"this cell reads {SCHEMA!r}, got {schema.value!r}")
+    rid = c.number(top, "id", "recipe", 1, 65535, integer=True)
+    name = c.text(top, "name", "recipe")
+    version = c.number(top, "version", "recipe", 1, 1 << 31, integer=True)
+
+    pm = c.mapping(top.get("part"), "part", {"mesh", "material"})
+    part = PartSpec(c.text(pm, "mesh", "part"), c.choice(pm, "material", "part", MATERIALS))
+
+    pt = c.mapping(
+        top.get("pattern"), "pattern", {"kind", "rog_mm", "levels", "colour", "brightness_pct"}
+    )
+    kind = c.choice(pt, "kind", "pattern", PATTERN_KINDS)
+    pattern = PatternSettings(
+        kind=kind,  # type: ignore[arg-type]
+        rog_mm=c.number(pt, "rog_mm", "pattern", 0.01, 100.0),
+        levels=c.number(pt, "levels", "pattern", 2, 4096, integer=True),
+        colour=c.flag(pt, "colour", "pattern", True),
+        brightness_pct=c.number(pt, "brightness_pct", "pattern", 0.0, 100.0, default=100.0),
+    )
+
+    cm = c.mapping(top.get("camera"), "camera", {"exposure_us", "gain_db", "pixel_format"})
+    camera = CameraDefaults(
+        exposure_us=c.number(cm, "exposure_us", "camera", 1.0, 10_000_000.0),
+        gain_db=c.number(cm, "gain_db", "camera", 0.0, 48.0, default=0.0),
+        pixel_format=c.choice(cm, "pixel_format", "camera", PIXEL_FORMATS, "rgb8"),  # type: ignore[arg-type]
+    )
+
+    captures: list[Capture] = []
+    caps = top.get("captures")
+    if caps is None or not isinstance(caps.value, list) or not caps.value:
+        c.fail(caps, "captures", "expected a non-empty list of captures")
+    else:
+        for i, node in enumerate(caps.value):
+            p = f"captures[{i}]"
+            m = c.mapping(
+                node,
+                p,
+                {"yaw_deg", "pitch_deg", "standoff_mm", "roi", "exposure_us", "settle_s", "note"},
+            )
+            exp = m.get("exposure_us")
+            captures.append(
+                Capture(
+                    yaw_deg=c.number(m, "yaw_deg", p, -90.0, 90.0),
+                    pitch_deg=c.number(m, "pitch_deg", p, -90.0, 90.0),
+                    standoff_mm=c.number(m, "standoff_mm", p, 10.0, 2000.0),
+                    roi=_roi(c, m.get("roi"), f"{p}.roi"),
+                    exposure_us=None if exp is None else c.number(m, "exposure_us", p, 1.0, 1e7),
+                    settle_s=c.number(m, "settle_s", p, 0.0, 10.0, default=0.05),
+                )
+            )
+
+    dm = c.mapping(
+        top.get("detection") or Node({}, root.line),
+        "detection",
+        set(Detection.__dataclass_fields__),
+    )
+    d0 = Detection()
+    detection = Detection(
+        abs_bright=c.number(dm, "abs_bright", "detection", 0, 4095, d0.abs_bright),
+        abs_dark=c.number(dm, "abs_dark", "detection", 0, 4095, d0.abs_dark),
+        var_bright=c.number(dm, "var_bright", "detection", 0, 100, d0.var_bright),
+        var_dark=c.number(dm, "var_dark", "detection", 0, 100, d0.var_dark),
+        min_quality=c.number(dm, "min_quality", "detection", 0, 1, d0.min_quality),
+        max_shift_px=c.number(dm, "max_shift_px", "detection", 0, 1000, d0.max_shift_px),
+        min_area_px=c.number(dm, "min_area_px", "detection", 1, 1 << 20, d0.min_area_px, True),
+        merge_distance_mm=c.number(
+            dm, "merge_distance_mm", "detection", 0, 100, d0.merge_distance_mm
+        ),
+    )
+
+    gm = c.mapping(top.get("golden"), "golden", {"path", "version"})
+    golden = GoldenRef(c.text(gm, "path", "golden"), c.text(gm, "version", "golden", "") or None)
+    if c.errors:
+        raise SchemaError(source, c.errors)
+    extra: dict[str, Any] = {k: top[k].plain() for k in ("notes", "plan") if k in top}
+    return Recipe(
+        int(rid),
+        name,
+        int(version),
+        part,
+        pattern,
+        camera,
+        tuple(captures),
+        detection,
+        golden,
+        path,
+        extra,
+    )
+
+
+def load_recipe(path: str | Path) -> Recipe:
+    """Read and validate a recipe file; raises :class:`SchemaError` naming line and field."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise SchemaError(str(p), [f"cannot read: {exc}"]) from exc
+    return parse(load(text, str(p)), str(p), p.resolve())

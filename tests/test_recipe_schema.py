@@ -1,0 +1,46 @@
+from pathlib import Path
+
+import pytest
+
+from cell.recipe.schema import load_recipe, parse
+from cell.recipe.yamlnodes import SchemaError, load
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_plate_recipe_loads():
+    r = load_recipe(ROOT / "recipes" / "plate.yaml")
+    assert r.id == 1 and r.pattern.kind == "interlaced-xy" and r.pattern.levels == 120
+    assert r.captures[0].standoff_mm == 300
+    assert r.golden_dir().name == "plate-12mm"
+
+
+def test_errors_name_line_and_field_and_are_all_reported():
+    text = (ROOT / "recipes" / "plate.yaml").read_text()
+    text = text.replace("levels: 120", "levels: many").replace("yaw_deg: 0", "yaw_deg: 200")
+    text = text.replace("kind: interlaced-xy", "kind: zigzag")
+    with pytest.raises(SchemaError) as info:
+        parse(load(text, "bad.yaml"), "bad.yaml")
+    msg = str(info.value)
+    assert "3 problem(s)" in msg
+    assert "pattern.levels: expected an integer" in msg and "'many'" in msg
+    assert "captures[0].yaw_deg: expected a number in [-90.0, 90.0], got 200" in msg
+    assert "pattern.kind: expected one of" in msg
+    line_of_levels = next(n for n, ln in enumerate(text.splitlines(), 1) if "levels: many" in ln)
+    assert f"line {line_of_levels}: pattern.levels" in msg
+
+
+def test_unknown_and_missing_fields():
+    text = "id: 3\nname: x\nversion: 1\nparts: {}\n"
+    with pytest.raises(SchemaError) as info:
+        parse(load(text, "x.yaml"), "x.yaml")
+    msg = str(info.value)
+    assert "line 4: recipe.parts: unknown field" in msg
+    assert "captures: expected a non-empty list" in msg
+
+
+def test_duplicate_keys_and_bad_yaml_are_refused():
+    with pytest.raises(SchemaError, match="duplicate key 'id'"):
+        load("id: 1\nid: 2\n", "d.yaml")
+    with pytest.raises(SchemaError, match="not valid YAML"):
+        load("id: [1,\n", "b.yaml")
