@@ -102,7 +102,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="use this Dask cluster instead of a local one",
     )
     run.add_argument(
-        "--chunk-cases", type=int, default=10, help="cases (golden + defects) per task (default 10)"
+        "--chunk-pixels",
+        type=int,
+        default=None,
+        help="rendered pixels per task (default: about 40 images of 180 x 180)",
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument("--report", action="store_true", help="write the report into --out when done")
@@ -147,7 +150,7 @@ def _run(args: argparse.Namespace) -> int:
             workers=args.workers,
             scheduler=args.scheduler,
             progress=not args.no_progress,
-            max_cases_per_chunk=args.chunk_cases,
+            **({"max_pixels_per_chunk": args.chunk_pixels} if args.chunk_pixels else {}),
         )
     except ValueError as exc:
         print(f"cell study run: {exc}", file=sys.stderr)

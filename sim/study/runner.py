@@ -1,7 +1,7 @@
 """Run a study sweep on Dask and collect DIR/success.csv, resumably.
 
-Work is cut into chunks of cases that share material, lighting, scale and viewing angle (so all
-their images have the same size and a batching engine can render them together); a worker
+Work is cut into chunks of cases that share material, lighting and scale (a batching engine
+renders the images of one size together, see ``GlEngine.render_batch``); a worker
 renders each case's golden image once and compares the requested defect kinds against it. Each
 worker process builds its engine once, on its first chunk, and reuses it (module global: one
 engine per process, one thread per process).
@@ -14,7 +14,6 @@ Only this collecting process writes the CSV, as chunks finish (see :mod:`sim.stu
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 import platform
@@ -28,8 +27,10 @@ from typing import Any
 
 import numpy as np
 
+from sim.camera import plate
 from sim.camera.engines import get_engine
-from sim.camera.scene import DefectKind, Engine, Scene
+from sim.camera.scene import Engine, Scene
+from sim.camera.sensor import Sensor
 from sim.study import metric, results
 from sim.study.sweep import Case, Sweep
 
@@ -80,15 +81,12 @@ def _render_all(engine: Engine, scenes: Sequence[Scene]) -> list[np.ndarray]:
     return [engine.render(s) for s in scenes]
 
 
+_SENSOR = Sensor(bits=8, ideal=True)
+
+
 def to_dn(radiance: np.ndarray) -> np.ndarray:
     """What the study's camera records: 8-bit, ideal (no noise), saturating at full scale."""
-    sensor = importlib.import_module("sim.camera.sensor")  # TODO: direct import once it lands
-    return sensor.quantise(radiance, bits=8)
-
-
-def defect_area_mm2(kind: DefectKind, size_mm: float) -> float:
-    plate = importlib.import_module("sim.camera.plate")
-    return float(plate.defect_area_mm2(kind, size_mm))
+    return _SENSOR.expose(radiance)
 
 
 def compute_chunk(chunk: Chunk) -> list[dict[str, Any]]:
@@ -109,7 +107,7 @@ def compute_chunk(chunk: Chunk) -> list[dict[str, Any]]:
             s = metric.success(
                 golden,
                 defective,
-                area_mm2=defect_area_mm2(d, golden_scene.defects.size_mm),
+                area_mm2=plate.defect_area_mm2(d, golden_scene.defects.size_mm),
                 px_per_mm=case.px_per_mm,
             )
             rows.append(
@@ -166,21 +164,43 @@ def pending_cases(cases: Iterable[Case], done: set[results.RowKey]) -> Iterator[
             yield replace(case, defects=todo)
 
 
+# A chunk holds about as many pixels as 40 images of 180 x 180 (ten cases at 15 px/mm): large
+# enough that a batching engine fills its draws and per-task overhead vanishes, small enough
+# that an interruption loses little and the progress bar moves.
+CHUNK_PIXELS = 40 * 180 * 180
+
+
 def plan_chunks(
-    cases: Iterable[Case], engine: str, quality: str, max_cases: int = 10, seed: int = 0
+    cases: Iterable[Case],
+    engine: str,
+    quality: str,
+    max_pixels: int = CHUNK_PIXELS,
+    max_cases: int = 100,
+    seed: int = 0,
 ) -> list[Chunk]:
-    """Group cases into chunks of at most ``max_cases`` with one image size each, in a seeded
-    shuffled order so the progress bar's rate (and ETA) is representative from the start."""
+    """Group cases of one material, lighting and scale into chunks of at most ``max_pixels``
+    rendered pixels and ``max_cases`` cases, in a seeded shuffled order so the progress bar's
+    rate (and ETA) is representative from the start."""
 
     def group(c: Case) -> tuple[Any, ...]:
-        return (c.material, c.config, c.px_per_mm, c.view_deg)
+        return (c.material, c.config, c.px_per_mm)
 
-    groups: list[tuple[Case, ...]] = []
+    chunks: list[tuple[Case, ...]] = []
     for _, members in groupby(sorted(cases, key=group), key=group):
-        items = tuple(members)
-        groups.extend(items[i : i + max_cases] for i in range(0, len(items), max_cases))
-    random.Random(seed).shuffle(groups)
-    return [Chunk(i, g, engine, quality) for i, g in enumerate(groups)]
+        current: list[Case] = []
+        pixels = 0
+        for case in sorted(members, key=lambda c: (c.view_deg, c.light_deg)):
+            w, h = plate.image_size(case.scene())
+            cost = w * h * case.images
+            if current and (pixels + cost > max_pixels or len(current) >= max_cases):
+                chunks.append(tuple(current))
+                current, pixels = [], 0
+            current.append(case)
+            pixels += cost
+        if current:
+            chunks.append(tuple(current))
+    random.Random(seed).shuffle(chunks)
+    return [Chunk(i, g, engine, quality) for i, g in enumerate(chunks)]
 
 
 # ----------------------------------------------------------------------------- the run
@@ -218,7 +238,7 @@ def run_study(
     workers: int | None = None,
     scheduler: str | None = None,
     progress: bool = True,
-    max_cases_per_chunk: int = 10,
+    max_pixels_per_chunk: int = CHUNK_PIXELS,
     on_chunk: Callable[[Chunk, int], None] | None = None,
 ) -> RunSummary:
     """Compute every row of ``sweep`` not yet in ``out_dir/success.csv`` and append it.
@@ -232,7 +252,7 @@ def run_study(
     _check_table(existing, engine, quality, path)
     done = {results.row_key(r) for r in existing}
     todo = list(pending_cases(sweep.cases(), done))
-    chunks = plan_chunks(todo, engine, quality, max_cases_per_chunk)
+    chunks = plan_chunks(todo, engine, quality, max_pixels_per_chunk)
     rows_todo = sum(len(c.defects) for c in todo)
     images = sum(ch.images for ch in chunks)
     started = time.time()

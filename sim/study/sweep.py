@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 from cell.patterns import STUDY_PLATE_MM, STUDY_ROG_MM, study_levels
 from sim.camera.scene import MATERIALS, DefectKind, Defects, Lighting, Scene
+from sim.camera.sensor import STUDY_EXPOSURE
 
 PATTERNS: tuple[str, ...] = ("reference", "linear-x", "interlaced-x", "linear-xy", "interlaced-xy")
 STUDY_DEFECTS: tuple[DefectKind, ...] = ("crater", "crack", "colour")
@@ -29,12 +30,9 @@ STUDY_ANGLES: tuple[float, ...] = tuple(float(a) for a in range(0, 91, 10))
 # placeholder zero).
 REFERENCE_ROG_MM = STUDY_PLATE_MM
 
-# One fixed exposure for the whole study, chosen a priori (no auto-exposure, never tuned toward
-# success rates): a white Lambertian surface (radiance E/pi) under the full irradiance at normal
-# incidence reaches 80% of full scale. A camera exposed for diffuse parts, as an inspection camera
-# usually is, lets the specular highlights of the mirror direction saturate, as the paper
-# describes; the part's own diffuse term (albedo 0.6, weight 1 - s) sits near 12% of full scale.
-STUDY_EXPOSURE = 0.8 * math.pi
+# One fixed exposure for the whole study, chosen a priori in sim.camera.sensor (a white
+# Lambertian surface at normal incidence reaches 80% of full scale; the plates' specular
+# highlights saturate). The plates' own diffuse term (albedo 0.6, weight 1 - s) sits near 12%.
 
 
 @dataclass(frozen=True, order=True)
