@@ -1,0 +1,236 @@
+"""RTDE (protocol version 2) on port 30004: recipes, the output stream, inputs into the controller.
+
+Each package is ``uint16 size`` (header included, big-endian), ``uint8 type``, payload. Output
+recipes are streamed as ``U`` packages after ``S``; input ``U`` packages are applied to the
+controller at once, with or without ``S`` (``rtde_io`` never sends ``S``). Input fields are owned
+by one connection at a time: a second connection asking for a field in use is answered
+``IN_USE``, as on a real controller (a second control interface fails the same way).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import struct
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from sim.robot.rtde_fields import (
+    INPUT_TYPES,
+    OUTPUT_TYPES,
+    flatten,
+    recipe_format,
+    unpack_lenient,
+)
+
+log = logging.getLogger(__name__)
+
+RTDE_PORT = 30004
+HEADER = struct.Struct(">HB")
+
+REQUEST_PROTOCOL_VERSION = ord("V")
+GET_URCONTROL_VERSION = ord("v")
+TEXT_MESSAGE = ord("M")
+DATA_PACKAGE = ord("U")
+SETUP_OUTPUTS = ord("O")
+SETUP_INPUTS = ord("I")
+START = ord("S")
+PAUSE = ord("P")
+
+
+class RtdeBackend(Protocol):
+    """What the RTDE server needs from the controller."""
+
+    controller_version: tuple[int, int, int, int]
+    rate_hz: float
+
+    def output_values(self, names: list[str]) -> list[Any]: ...
+
+    def apply_inputs(self, values: Mapping[str, Any]) -> None: ...
+
+    def stream_stalled(self) -> bool: ...
+
+    async def wait_tick(self) -> int:
+        """Wait for the controller's next control cycle; returns its number."""
+        ...
+
+
+@dataclass
+class _OutputRecipe:
+    names: list[str]
+    types: list[str]
+    packer: struct.Struct
+    every_ticks: int
+
+
+@dataclass
+class _Session:
+    writer: asyncio.StreamWriter
+    outputs: dict[int, _OutputRecipe] = field(default_factory=dict)
+    inputs: dict[int, tuple[list[str], list[str]]] = field(default_factory=dict)
+    next_output_id: int = 1
+    next_input_id: int = 1
+    started: bool = False
+    stream: asyncio.Task[None] | None = None
+
+
+class RtdeServer:
+    """Serves RTDE for one controller."""
+
+    def __init__(self, backend: RtdeBackend, host: str = "127.0.0.1", port: int = RTDE_PORT):
+        self._backend = backend
+        self._host = host
+        self._port = port
+        self._server: asyncio.Server | None = None
+        self._sessions: dict[asyncio.Task[None], _Session] = {}
+        self._owners: dict[str, _Session] = {}
+
+    @property
+    def port(self) -> int:
+        assert self._server is not None
+        return int(self._server.sockets[0].getsockname()[1])
+
+    @property
+    def client_count(self) -> int:
+        return len(self._sessions)
+
+    async def start(self) -> None:
+        self._server = await asyncio.start_server(
+            self._serve, self._host, self._port, reuse_address=True
+        )
+
+    async def close(self) -> None:
+        if self._server is not None:
+            self._server.close()
+            await self.drop_connections()
+            await self._server.wait_closed()
+            self._server = None
+
+    async def drop_connections(self) -> None:
+        """Close every client connection (a fault, or part of a restart)."""
+        tasks = list(self._sessions)
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+
+    # ------------------------------------------------------------------------------ sessions
+
+    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        task = asyncio.current_task()
+        assert task is not None
+        session = _Session(writer)
+        self._sessions[task] = session
+        try:
+            while True:
+                head = await reader.readexactly(HEADER.size)
+                size, kind = HEADER.unpack(head)
+                payload = await reader.readexactly(max(0, size - HEADER.size))
+                self._handle(session, kind, payload)
+                await writer.drain()
+        except (asyncio.IncompleteReadError, ConnectionError, asyncio.CancelledError):
+            pass
+        finally:
+            self._end(session)
+            del self._sessions[task]
+            writer.close()
+            with contextlib.suppress(Exception):
+                await writer.wait_closed()
+
+    def _end(self, session: _Session) -> None:
+        if session.stream is not None:
+            session.stream.cancel()
+        for name in [n for n, s in self._owners.items() if s is session]:
+            del self._owners[name]
+
+    def _send(self, session: _Session, kind: int, payload: bytes) -> None:
+        session.writer.write(HEADER.pack(HEADER.size + len(payload), kind) + payload)
+
+    def _handle(self, session: _Session, kind: int, payload: bytes) -> None:
+        if kind == REQUEST_PROTOCOL_VERSION:
+            (version,) = struct.unpack_from(">H", payload) if len(payload) >= 2 else (0,)
+            self._send(session, kind, bytes([1 if version in (1, 2) else 0]))
+        elif kind == GET_URCONTROL_VERSION:
+            self._send(session, kind, struct.pack(">4I", *self._backend.controller_version))
+        elif kind == SETUP_OUTPUTS:
+            self._setup_outputs(session, payload)
+        elif kind == SETUP_INPUTS:
+            self._setup_inputs(session, payload)
+        elif kind == START:
+            session.started = True
+            if session.stream is None or session.stream.done():
+                session.stream = asyncio.create_task(self._stream(session), name="rtde-stream")
+            self._send(session, kind, b"\x01")
+        elif kind == PAUSE:
+            session.started = False
+            if session.stream is not None:
+                session.stream.cancel()
+                session.stream = None
+            self._send(session, kind, b"\x01")
+        elif kind == DATA_PACKAGE and payload:
+            recipe = session.inputs.get(payload[0])
+            if recipe is not None:
+                names, types = recipe
+                self._backend.apply_inputs(unpack_lenient(payload[1:], names, types))
+        elif kind == TEXT_MESSAGE:
+            log.info("RTDE text message from client: %r", payload)
+        else:
+            log.debug("RTDE package type %r ignored", chr(kind))
+
+    @staticmethod
+    def _names(text: bytes) -> list[str]:
+        return [n.strip() for n in text.decode("ascii", "replace").split(",") if n.strip()]
+
+    def _setup_outputs(self, session: _Session, payload: bytes) -> None:
+        (frequency,) = struct.unpack_from(">d", payload) if len(payload) >= 8 else (0.0,)
+        names = self._names(payload[8:])
+        types = [OUTPUT_TYPES.get(n, "NOT_FOUND") for n in names]
+        if "NOT_FOUND" in types or not names:
+            self._send(session, SETUP_OUTPUTS, b"\x00" + ",".join(types).encode())
+            return
+        rate = self._backend.rate_hz
+        every = max(1, round(rate / frequency)) if frequency > 0 else 1
+        recipe_id = session.next_output_id
+        session.next_output_id += 1
+        session.outputs[recipe_id] = _OutputRecipe(names, types, recipe_format(types), every)
+        self._send(session, SETUP_OUTPUTS, bytes([recipe_id]) + ",".join(types).encode())
+
+    def _setup_inputs(self, session: _Session, payload: bytes) -> None:
+        names = self._names(payload)
+        types = []
+        for n in names:
+            owner = self._owners.get(n)
+            if n not in INPUT_TYPES:
+                types.append("NOT_FOUND")
+            elif owner is not None and owner is not session:
+                types.append("IN_USE")
+            else:
+                types.append(INPUT_TYPES[n])
+        if any(t in ("NOT_FOUND", "IN_USE") for t in types) or not names:
+            self._send(session, SETUP_INPUTS, b"\x00" + ",".join(types).encode())
+            return
+        for n in names:
+            self._owners[n] = session
+        recipe_id = session.next_input_id
+        session.next_input_id += 1
+        session.inputs[recipe_id] = (names, types)
+        self._send(session, SETUP_INPUTS, bytes([recipe_id]) + ",".join(types).encode())
+
+    async def _stream(self, session: _Session) -> None:
+        try:
+            while session.started:
+                tick = await self._backend.wait_tick()
+                if self._backend.stream_stalled():
+                    continue
+                for recipe_id, r in session.outputs.items():
+                    if tick % r.every_ticks:
+                        continue
+                    values = flatten(self._backend.output_values(r.names), r.types)
+                    self._send(session, DATA_PACKAGE, bytes([recipe_id]) + r.packer.pack(*values))
+                if session.writer.transport.get_write_buffer_size() > 1 << 20:
+                    # a client that stopped reading: drop it rather than buffer without end
+                    session.writer.close()
+                    return
+        except (ConnectionError, asyncio.CancelledError):
+            pass
