@@ -46,6 +46,7 @@ READ_SLICE_S = 0.05
 WRITE_CHUNK = 1 << 16
 """Payloads go out in chunks, each with the write timeout, so a slow link that still moves is not
 mistaken for a dead one."""
+C = P.Command
 REFUSAL_CODES = frozenset({P.ErrorCode.BAD_ARGUMENT, P.ErrorCode.BAD_SIZE})
 
 
@@ -129,7 +130,7 @@ class SerialPatternScreen(DeviceBase):
     # --------------------------------------------------------------------------- PatternScreen
 
     async def identify(self) -> str:
-        return await self._locked(self._run, self._identify_once, True)
+        return await self._locked(self._run, self._identify_once, C.IDN)
 
     async def set_brightness(self, brightness_pct: float) -> None:
         if not (math.isfinite(brightness_pct) and 0.0 <= brightness_pct <= 100.0):
@@ -138,7 +139,7 @@ class SerialPatternScreen(DeviceBase):
 
     async def brightness(self) -> float:
         """The brightness the screen reports, percent."""
-        return await self._locked(self._run, self._brightness_once, True)
+        return await self._locked(self._run, self._brightness_once, C.BRIGHTNESS_Q)
 
     async def show_pattern(self, spec: PatternSpec) -> DisplayState:
         return await self._locked(self._show_pattern_blocking, spec)
@@ -151,20 +152,20 @@ class SerialPatternScreen(DeviceBase):
         return await self._locked(self._blank_blocking)
 
     async def display(self) -> DisplayState:
-        return await self._locked(self._run, self._display_once, True)
+        return await self._locked(self._run, self._display_once, C.DISPLAY_Q)
 
     # ---------------------------------------------------------------------------------- extras
 
     async def next_error(self) -> tuple[int, str]:
         """Pop the oldest entry of the screen's error queue (``SYST:ERR?``; never repeated)."""
-        return await self._locked(self._run, self._next_error_once, False)
+        return await self._locked(self._run, self._next_error_once, C.NEXT_ERROR)
 
     async def clear_errors(self) -> None:
-        await self._locked(self._run, lambda: self._expect_empty(P.Command.CLS.value), True)
+        await self._locked(self._run, lambda: self._expect_empty(C.CLS.value), C.CLS)
 
     async def reset(self) -> None:
         """``*RST``: blank screen, default brightness (not repeated after a lost answer)."""
-        await self._locked(self._run, lambda: self._expect_empty(P.Command.RST.value), False)
+        await self._locked(self._run, lambda: self._expect_empty(C.RST.value), C.RST)
 
     # --------------------------------------------------------------------- blocking sequences
 
@@ -190,20 +191,20 @@ class SerialPatternScreen(DeviceBase):
     def _set_brightness_blocking(self, pct: float) -> None:
         line = f"{P.Command.BRIGHTNESS.value} {P.format_brightness(pct)}"
         self._refusal_as(
-            lambda: self._run(lambda: self._expect_empty(line), True), "brightness_pct", pct
+            lambda: self._run(lambda: self._expect_empty(line), C.BRIGHTNESS), "brightness_pct", pct
         )
-        read_back = self._run(self._brightness_once, True)
+        read_back = self._run(self._brightness_once, C.BRIGHTNESS_Q)
         if not P.brightness_matches(pct, read_back):
             raise SettingRefused(self.name, "brightness_pct", pct, read_back)
 
     def _show_pattern_blocking(self, spec: PatternSpec) -> DisplayState:
         line = P.format_pattern(spec)
         self._refusal_as(
-            lambda: self._run(lambda: self._expect_empty(line, self.busy_timeout_s), True),
+            lambda: self._run(lambda: self._expect_empty(line, self.busy_timeout_s), C.PATTERN),
             "pattern",
             spec,
         )
-        state = self._run(self._display_once, True)
+        state = self._run(self._display_once, C.DISPLAY_Q)
         if state.source != "pattern" or state.pattern != spec:
             raise SettingRefused(self.name, "pattern", spec, state.pattern or state.source)
         return state
@@ -211,16 +212,16 @@ class SerialPatternScreen(DeviceBase):
     def _upload_blocking(self, header: P.ImageHeader, payload: bytes) -> DisplayState:
         shape = f"{header.width_px}x{header.height_px}x{header.channels}"
         self._refusal_as(
-            lambda: self._run(lambda: self._upload_once(header, payload), True), "image", shape
+            lambda: self._run(lambda: self._upload_once(header, payload), C.IMAGE), "image", shape
         )
-        state = self._run(self._display_once, True)
+        state = self._run(self._display_once, C.DISPLAY_Q)
         if state.source != "image" or state.image_crc32 != header.crc32:
             raise SettingRefused(self.name, "image_crc32", header.crc32, state.image_crc32)
         return state
 
     def _blank_blocking(self) -> DisplayState:
-        self._run(lambda: self._expect_empty(P.Command.BLANK.value), True)
-        state = self._run(self._display_once, True)
+        self._run(lambda: self._expect_empty(C.BLANK.value), C.BLANK)
+        state = self._run(self._display_once, C.DISPLAY_Q)
         if state.source != "blank":
             raise SettingRefused(self.name, "source", "blank", state.source)
         return state
@@ -297,9 +298,9 @@ class SerialPatternScreen(DeviceBase):
 
     # -------------------------------------------------------------------------------- the link
 
-    def _run(self, attempt: Callable[[], T], idempotent: bool) -> T:
-        """One command with resynchronisation and, when idempotent, repeats."""
-        tries = 1 + (self.retries if idempotent else 0)
+    def _run(self, attempt: Callable[[], T], command: P.Command) -> T:
+        """One command with resynchronisation and, when it is idempotent, repeats."""
+        tries = 1 + (self.retries if command in P.IDEMPOTENT else 0)
         failures: list[DeviceError] = []
         for _ in range(tries):
             if not self._connected:
