@@ -77,7 +77,8 @@ class CellController:
         self._pending: list[tuple[Command, str]] = []
         self._phase = Phase.WAIT_PART
         self._cycle: _Cycle | None = None
-        self._last_inputs: PlcInputs | None = None
+        self._inputs: PlcInputs | None = None  # this scan's
+        self._last_inputs: PlcInputs | None = None  # the previous scan's, for edges
         self._heartbeat = False
         self._heartbeat_at = 0.0
         self._plc_beat: tuple[int, float] | None = None
@@ -105,6 +106,7 @@ class CellController:
 
     async def scan(self) -> None:
         inputs = await self._read_plc()
+        self._inputs = inputs
         if inputs is not None:
             self._watch_plc_heartbeat(inputs)
             self._interlocks(inputs)
@@ -231,7 +233,7 @@ class CellController:
             self.packml.command(Command.ABORT, why)
 
     def _present_conditions(self) -> set[AlarmCode]:
-        i = self._last_inputs
+        i = self._inputs
         present: set[AlarmCode] = set()
         if i is None or not self.status.snapshot().links.get("plc", False):
             present.add(AlarmCode.PLC_LINK_LOST)

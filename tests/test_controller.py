@@ -193,3 +193,18 @@ async def test_inspector_exception_is_incomplete():
     out = await run_part(plc, ctl)
     assert out.result_nok and not out.result_ok
     assert "camera exploded" in ctl.status.history[-1].reason
+
+
+async def test_unhold_in_the_same_scan_as_the_door_closing():
+    """Regression: the unhold check used the previous scan's inputs and refused it."""
+    block = asyncio.Event()
+    plc, ctl = make(Verdict.OK, block)
+    await start(ctl)
+    plc.set(part_present=True, start_request=True)
+    await scans(ctl, 2)
+    plc.set(door_closed=False)
+    await scans(ctl, 2)
+    assert ctl.packml.state is State.HELD
+    plc.set(door_closed=True, reset_request=True)
+    await scans(ctl, 3)
+    assert ctl.packml.state is State.EXECUTE
