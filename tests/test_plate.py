@@ -139,13 +139,18 @@ def test_colour_albedo_and_explicit_positions():
 
 def test_needs_parallax_rule():
     base = Scene(defects=Defects("crater"), px_per_mm=15.0)
-    assert not plate.needs_parallax(base)
     assert not plate.needs_parallax(base.with_(defects=Defects("colour"), view_deg=80.0))
     assert not plate.needs_parallax(base.with_(defects=Defects("none"), light_deg=80.0))
     assert plate.needs_parallax(base.with_(view_deg=40.0))
     assert plate.needs_parallax(base.with_(light_deg=90.0))
-    # 0.05 mm x tan(3 deg) = 2.6 um: below 5% of a 67 um pixel and of a 0.1 mm region.
-    assert not plate.needs_parallax(base.with_(view_deg=3.0, light_deg=3.0))
+    # At 300 mm the corner rays are 1.6 deg off the normal: 1.4 um of parallax, 2% of a pixel.
+    assert plate.needs_parallax(base)
+    # A distant (near-telecentric) camera: 0.05 mm x tan(0.2 deg) = 0.17 um, below 1/256 of a
+    # 67 um pixel and of a 0.1 mm region.
+    far = base.with_(camera_distance_mm=5000.0)
+    assert plate.max_view_angle_deg(far) == pytest.approx(0.097, abs=1e-3)
+    assert not plate.needs_parallax(far.with_(view_deg=0.1, light_deg=0.2))
+    assert plate.needs_parallax(far.with_(view_deg=3.0, light_deg=3.0))
 
 
 def test_pattern_regions_and_exact_box_means():

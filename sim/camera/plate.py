@@ -27,8 +27,10 @@ DEPTH_MM = 0.05  # crater and crack depth
 CRACK_WIDTH_MM = 0.1  # full width of the crack's cosine groove
 CRACK_TAPER_MM = 0.05  # cosine window over the last 0.05 mm of the crack's length
 # Cheap path (normal map only) when the parallax depth * tan(angle) is below this fraction of
-# a pixel and of a pattern region (see needs_parallax).
-PARALLAX_FRACTION = 0.05
+# a pixel and of a pattern region (see needs_parallax). Shifting the pattern by a fraction q of
+# a pixel (or of a region, when regions are smaller) moves a pixel's mean by at most q x the
+# local contrast, so 1/256 keeps the 8-bit images equal to within 1 DN; 5% measured up to 9 DN.
+PARALLAX_FRACTION = 1 / 256
 
 
 # ------------------------------------------------------------------------------------ camera
@@ -267,13 +269,28 @@ def albedo(scene: Scene, x: NDArray, y: NDArray) -> NDArray:
     return np.where(inside, scene.material.defect_albedo, base)
 
 
+def max_view_angle_deg(scene: Scene) -> float:
+    """The largest angle from the plate's normal of a camera ray reaching the plate."""
+    origin = _camera_frame(scene)[0]
+    half = scene.plate_mm / 2
+    worst = 0.0
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            rel = np.array([sx * half, sy * half, 0.0]) - origin
+            worst = max(worst, math.degrees(math.acos(min(1.0, -rel[2] / np.linalg.norm(rel)))))
+    return worst
+
+
 def needs_parallax(scene: Scene) -> bool:
     """True when the defects' depth shifts what a pixel sees by more than PARALLAX_FRACTION of
-    a pixel or (projector) of a pattern region: depth x tan(max(view, light)). Flat plates
-    (golden, colour) never need it; the screen's light-side shift is far below its blur."""
+    a pixel or (projector) of a pattern region: depth x tan(max(view, light)), the view angle
+    being the steepest camera ray over the plate (perspective adds up to 1.6 deg at 300 mm).
+    Flat plates (golden, colour) never need it; the screen's light-side shift is far below its
+    blur, so only the view side counts there."""
     if not has_relief(scene.defects):
         return False
-    angle = scene.view_deg if scene.emitter == "screen" else max(scene.view_deg, scene.light_deg)
+    view = max_view_angle_deg(scene)
+    angle = view if scene.emitter == "screen" else max(view, scene.light_deg)
     if angle >= 90:
         return True
     shift = DEPTH_MM * math.tan(math.radians(angle))
