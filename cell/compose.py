@@ -27,7 +27,12 @@ from cell.status import CellStatus
 log = logging.getLogger(__name__)
 
 # Subcommands of ``cell``: modules exposing ``register(subparsers)``.
-COMMAND_MODULES: tuple[str, ...] = ("cell.cli.twin", "cell.cli.demo", "sim.study.cli")
+COMMAND_MODULES: tuple[str, ...] = (
+    "cell.cli.twin",
+    "cell.cli.demo",
+    "cell.cli.run",
+    "sim.study.cli",
+)
 COMMAND_MODULES += ("sim.camera.cli_render",)
 
 # ``cell twin NAME``: modules exposing ``add_arguments(parser)`` and ``run(args) -> int``.
