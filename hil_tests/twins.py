@@ -5,7 +5,7 @@ and the process stopped (SIGTERM, then SIGKILL) on teardown.
 Use :func:`start_twin` / :class:`TwinProcess` directly (e.g. to kill and restart a twin on the
 same port) or the ``twin_factory`` fixture, which stops every twin it started::
 
-    from twins import twin_factory  # noqa: F401  (the fixture)
+    from twins import twin_factory_fixture  # noqa: F401  (provides the twin_factory fixture)
 
     def test_x(twin_factory):
         plc = twin_factory("plc", "--port", "0")
@@ -145,8 +145,8 @@ def start_twin(
     return twin
 
 
-@pytest.fixture
-def twin_factory(tmp_path: Path) -> Iterator[Callable[..., TwinProcess]]:
+@pytest.fixture(name="twin_factory")
+def twin_factory_fixture(tmp_path: Path) -> Iterator[Callable[..., TwinProcess]]:
     """``twin_factory(name, *args, timeout_s=30)`` starts a twin; all are stopped at teardown."""
     started: list[TwinProcess] = []
 

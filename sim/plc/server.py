@@ -366,7 +366,7 @@ class PlcTwin:
         async def finish(args: dict[str, Any]) -> dict[str, Any]:
             parts = args.get("parts")
             return await self.finish(
-                None if parts is None else int(parts), float(args.get("timeout_s", 120.0))
+                None if parts is None else int(parts), float(args.get("within_s", 120.0))
             )
 
         return {
