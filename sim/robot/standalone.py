@@ -1,0 +1,68 @@
+"""Run the robot twin: a UR5e controller emulator on 127.0.0.N that unmodified ur-rtde drives.
+
+Serves the dashboard (29999), script upload (30003) and RTDE (30004) on --host (ur-rtde's ports
+are fixed, so parallel twins use different loopback addresses), plus a JSON-lines control port
+for faults (docs/robot-twin.md). The first line printed is one JSON object, e.g.
+{"twin": "robot", "host": "127.0.0.5", "control": "127.0.0.5:40123", ...}.
+Runs until SIGINT or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import signal
+import sys
+
+from cell.clock import AcceleratedClock
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--host", default="127.0.0.1", help="loopback address to serve on")
+    parser.add_argument("--control-port", type=int, default=0, help="control port (0 = free)")
+    parser.add_argument(
+        "--speed", type=float, default=1.0, help="clock factor: simulated seconds per wall second"
+    )
+    parser.add_argument(
+        "--rate", type=float, default=125.0, help="control cycles per wall second (RTDE max rate)"
+    )
+    parser.add_argument(
+        "--unlock-delay", type=float, default=5.0, help="seconds before a protective stop unlocks"
+    )
+    parser.add_argument(
+        "--port", type=int, default=None, help="ignored: ur-rtde's ports are fixed, pick --host"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    return asyncio.run(_serve(args))
+
+
+async def _serve(args: argparse.Namespace) -> int:
+    from sim.robot.twin import RobotTwin, TwinPorts
+
+    twin = RobotTwin(
+        args.host,
+        clock=AcceleratedClock(args.speed),
+        rate_hz=args.rate,
+        speed=args.speed,
+        unlock_delay_s=args.unlock_delay,
+        ports=TwinPorts(control=args.control_port),
+    )
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        await twin.start()
+        print(json.dumps(twin.describe()))
+        sys.stdout.flush()
+        await stop.wait()
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(Exception):
+                loop.remove_signal_handler(sig)
+        await twin.close()
+    return 0
