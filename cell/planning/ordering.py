@@ -1,0 +1,128 @@
+"""The order of the captures that minimises the robot's travel time.
+
+The tour starts at a home viewpoint (by default straight above the part, yaw = pitch = 0), visits
+every capture once and returns home, ready for the next part. Up to 12 captures the order is
+exact (Held-Karp dynamic programming); above that, nearest neighbour improved by 2-opt.
+
+Travel time between two viewpoints comes from a function passed in: the robot twin's motion
+timing (moveJ between the inverse-kinematics solutions the twin would pick) when the composition
+root provides it, else :func:`angular_proxy`: the rotation between the two camera orientations,
+covered with a trapezoid profile at moveJ's default speed and acceleration (1.05 rad/s,
+1.4 rad/s^2), on the grounds that turning the camera by an angle about the part centre turns the
+wrist and base joints by about that angle (a joint-free proxy, reported as such).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from cell.planning.visibility import PoseFn
+
+TravelFn = Callable[[tuple[float, float], tuple[float, float]], float]
+"""((yaw_deg, pitch_deg), (yaw_deg, pitch_deg)) -> seconds."""
+
+PROXY_SPEED_RAD_S = 1.05
+PROXY_ACCEL_RAD_S2 = 1.4
+EXACT_UP_TO = 12
+
+
+def trapezoid_s(dist: float, v: float, a: float) -> float:
+    if dist <= 0:
+        return 0.0
+    if dist <= v * v / a:
+        return 2.0 * math.sqrt(dist / a)
+    return dist / v + v / a
+
+
+def angular_proxy(pose_fn: PoseFn, standoff_mm: float) -> TravelFn:
+    """Travel time from the rotation between the two camera orientations (the geodesic angle
+    of R_a^T R_b), covered at moveJ's default speed and acceleration."""
+
+    def travel(a: tuple[float, float], b: tuple[float, float]) -> float:
+        ra = np.asarray(pose_fn(a[0], a[1], standoff_mm))[:3, :3]
+        rb = np.asarray(pose_fn(b[0], b[1], standoff_mm))[:3, :3]
+        cos = float(np.clip((np.trace(ra.T @ rb) - 1.0) / 2.0, -1.0, 1.0))
+        return trapezoid_s(math.acos(cos), PROXY_SPEED_RAD_S, PROXY_ACCEL_RAD_S2)
+
+    return travel
+
+
+def tour_time_s(order: Sequence[int], cost: np.ndarray) -> float:
+    """Home (index 0 of ``cost``) -> captures in ``order`` (1-based in cost) -> home."""
+    path = [0, *[i + 1 for i in order], 0]
+    return float(sum(cost[path[k], path[k + 1]] for k in range(len(path) - 1)))
+
+
+def order_captures(
+    views: Sequence[tuple[float, float]],
+    travel: TravelFn,
+    home: tuple[float, float] = (0.0, 0.0),
+) -> tuple[list[int], float, np.ndarray]:
+    """(order as indices into ``views``, tour seconds, the cost matrix with home at index 0)."""
+    pts = [home, *views]
+    n = len(pts)
+    cost = np.zeros((n, n))
+    for i, j in itertools.permutations(range(n), 2):
+        cost[i, j] = travel(pts[i], pts[j])
+    m = len(views)
+    if m == 0:
+        return [], 0.0, cost
+    order = _held_karp(cost) if m <= EXACT_UP_TO else _two_opt(cost, _nearest(cost))
+    return order, tour_time_s(order, cost), cost
+
+
+def _held_karp(cost: np.ndarray) -> list[int]:
+    m = cost.shape[0] - 1
+    full = (1 << m) - 1
+    inf = math.inf
+    best = np.full((1 << m, m), inf)
+    parent = np.full((1 << m, m), -1, np.int64)
+    for j in range(m):
+        best[1 << j, j] = cost[0, j + 1]
+    for mask in range(1, full + 1):
+        for j in range(m):
+            if not (mask >> j) & 1 or best[mask, j] == inf:
+                continue
+            for k in range(m):
+                if (mask >> k) & 1:
+                    continue
+                nm = mask | (1 << k)
+                c = best[mask, j] + cost[j + 1, k + 1]
+                if c < best[nm, k] - 1e-12:
+                    best[nm, k], parent[nm, k] = c, j
+    ends = best[full] + cost[1:, 0]
+    j = int(np.argmin(ends))
+    order, mask = [], full
+    while j >= 0:
+        order.append(j)
+        pj = int(parent[mask, j])
+        mask &= ~(1 << j)
+        j = pj
+    return order[::-1]
+
+
+def _nearest(cost: np.ndarray) -> list[int]:
+    left = set(range(cost.shape[0] - 1))
+    order, here = [], 0
+    while left:
+        nxt = min(left, key=lambda k: (cost[here, k + 1], k))
+        order.append(nxt)
+        left.remove(nxt)
+        here = nxt + 1
+    return order
+
+
+def _two_opt(cost: np.ndarray, order: list[int]) -> list[int]:
+    best, improved = list(order), True
+    while improved:
+        improved = False
+        for i in range(len(best) - 1):
+            for j in range(i + 1, len(best)):
+                cand = best[:i] + best[i : j + 1][::-1] + best[j + 1 :]
+                if tour_time_s(cand, cost) < tour_time_s(best, cost) - 1e-12:
+                    best, improved = cand, True
+    return best

@@ -1,0 +1,195 @@
+"""Choosing the captures: branch and bound as the paper describes it, a greedy baseline, and the
+exact optimum on the same candidates (a MILP solved by HiGHS through scipy) to report the gap.
+
+The problem is a weighted partial set cover: candidates cover faces, faces weigh their area, and
+the fewest candidates must reach a target area. Faces that the same set of candidates covers
+are merged into one element first (same answer, far smaller problem); faces no candidate covers
+are unreachable and drop out.
+
+Branch and bound (paper section 6): a depth-first search tree whose nodes hold the captures
+chosen so far. Each node branches into at most ``max_children`` (5) children: the uncovered
+area's best candidates by new area (ties to the lower candidate index), child k also excluding
+the candidates of children 1..k-1 so no set is visited twice. A node is pruned when the captures
+it holds plus a lower bound on those still needed (the fewest of the remaining gains, largest
+first, that could reach the target) cannot beat the best plan found. The greedy plan is the
+first incumbent. The search stops at a node budget (deterministic) or at the time limit (a safety
+net; a run cut by it says so, since its answer may then depend on the machine's speed).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import sparse
+from scipy.optimize import Bounds, LinearConstraint, milp
+
+MAX_CHILDREN = 5
+_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class CoverProblem:
+    """``covers[c, e]``: candidate c covers element e of area ``weights[e]`` (mm^2)."""
+
+    covers: np.ndarray  # (C, E) bool
+    weights: np.ndarray  # (E,)
+    target: float  # mm^2 to reach
+    face_element: np.ndarray  # (F,) element of each face, -1 for unreachable or not inspected
+    total_area: float  # inspectable area
+    reachable_area: float
+
+    @property
+    def n_candidates(self) -> int:
+        return self.covers.shape[0]
+
+
+def build_problem(
+    inspected: np.ndarray, areas: np.ndarray, inspectable: np.ndarray, coverage: float = 0.999
+) -> CoverProblem:
+    """Merge faces by the candidates that cover them. Target: ``coverage`` of the inspectable
+    area, or all the reachable area when less can be reached."""
+    cols = np.asarray(inspected, bool) & inspectable[None, :]
+    reach = cols.any(axis=0)
+    packed = np.packbits(cols[:, reach], axis=0).T  # one byte string per reachable face
+    keys, inverse = np.unique(packed, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    weights = np.bincount(inverse, weights=areas[reach], minlength=len(keys))
+    covers = np.unpackbits(keys.T, axis=0, count=cols.shape[0]).astype(bool)
+    face_element = np.full(len(areas), -1, np.int64)
+    face_element[np.flatnonzero(reach)] = inverse
+    total = float(areas[inspectable].sum())
+    reachable = float(weights.sum())
+    target = min(coverage * total, reachable)
+    return CoverProblem(covers, weights, target, face_element, total, reachable)
+
+
+@dataclass
+class SearchResult:
+    captures: list[int]  # candidate indices, in the order chosen
+    area: float
+    nodes: int = 0
+    complete: bool = True  # the tree was searched to the end (no budget or time cut)
+    time_limit_hit: bool = False
+    seconds: float = 0.0
+    notes: dict[str, object] = field(default_factory=dict)
+
+
+def greedy(p: CoverProblem) -> SearchResult:
+    """The candidate with the most new area each time (ties to the lower index)."""
+    t0 = time.perf_counter()
+    uncovered = np.ones(p.covers.shape[1], bool)
+    chosen: list[int] = []
+    area = 0.0
+    while area < p.target - _TOL * max(p.total_area, 1.0):
+        gains = p.covers[:, uncovered].astype(np.float64) @ p.weights[uncovered]
+        best = int(np.argmax(gains))
+        if gains[best] <= 0:
+            break
+        chosen.append(best)
+        area += float(gains[best])
+        uncovered &= ~p.covers[best]
+    return SearchResult(chosen, area, seconds=time.perf_counter() - t0)
+
+
+def branch_and_bound(
+    p: CoverProblem,
+    *,
+    max_children: int = MAX_CHILDREN,
+    time_limit_s: float = 60.0,
+    node_limit: int = 200_000,
+) -> SearchResult:
+    t0 = time.perf_counter()
+    covers = p.covers.astype(np.float64)
+    tol = _TOL * max(p.total_area, 1.0)
+    incumbent = greedy(p)
+    best: list[int] = list(incumbent.captures)
+    best_area = incumbent.area
+    nodes = 0
+    cut = False
+    timed_out = False
+
+    # explicit stack of (chosen, uncovered, area, excluded) for a depth-first walk
+    stack: list[tuple[list[int], np.ndarray, float, np.ndarray]] = [
+        ([], np.ones(covers.shape[1], bool), 0.0, np.zeros(covers.shape[0], bool))
+    ]
+    while stack:
+        if nodes >= node_limit:
+            cut = True
+            break
+        if (nodes & 255) == 0 and time.perf_counter() - t0 > time_limit_s:
+            cut = timed_out = True
+            break
+        chosen, uncovered, area, excluded = stack.pop()
+        nodes += 1
+        if area >= p.target - tol:
+            if len(chosen) < len(best) or (len(chosen) == len(best) and area > best_area + tol):
+                best, best_area = chosen, area
+            continue
+        gains = covers[:, uncovered] @ p.weights[uncovered]
+        gains[excluded] = 0.0
+        need = p.target - area - tol
+        ranked = np.sort(gains)[::-1]
+        reach = np.cumsum(ranked)
+        if reach[-1] < need:
+            continue  # the target cannot be reached below this node
+        lower = int(np.searchsorted(reach, need)) + 1
+        if len(chosen) + lower >= len(best):
+            continue
+        order = np.lexsort((np.arange(len(gains)), -gains))
+        kids = [int(c) for c in order[:max_children] if gains[c] > 0]
+        # push in reverse so the best child is explored first; child k excludes kids[:k]
+        for k in range(len(kids) - 1, -1, -1):
+            c = kids[k]
+            ex = excluded.copy()
+            ex[kids[:k]] = True
+            stack.append(([*chosen, c], uncovered & ~p.covers[c], area + float(gains[c]), ex))
+    return SearchResult(
+        best,
+        best_area,
+        nodes=nodes,
+        complete=not cut,
+        time_limit_hit=timed_out,
+        seconds=time.perf_counter() - t0,
+        notes={"greedy_captures": len(incumbent.captures)},
+    )
+
+
+@dataclass
+class OptimumResult:
+    captures: list[int]
+    optimal: bool  # HiGHS proved optimality
+    lower_bound: float
+    status: str
+    seconds: float
+
+
+def exact_optimum(p: CoverProblem, time_limit_s: float = 60.0) -> OptimumResult:
+    """min sum x_c  s.t.  y_e <= sum_c covers[c, e] x_c,  sum_e w_e y_e >= target,
+    x binary, 0 <= y <= 1 (y needs no integrality: it is at most 1 only where covered)."""
+    t0 = time.perf_counter()
+    n_c, n_e = p.covers.shape
+    cost = np.concatenate([np.ones(n_c), np.zeros(n_e)])
+    a_cov = sparse.hstack([-sparse.csr_matrix(p.covers.T.astype(np.float64)), sparse.eye(n_e)])
+    a_tgt = sparse.csr_matrix(np.concatenate([np.zeros(n_c), p.weights])[None, :])
+    # a hair of slack on the target so floating-point sums that reach it count as reaching it
+    slack = _TOL * max(p.total_area, 1.0)
+    cons = [
+        LinearConstraint(a_cov, -np.inf, 0.0),
+        LinearConstraint(a_tgt, p.target - slack, np.inf),
+    ]
+    integrality = np.concatenate([np.ones(n_c), np.zeros(n_e)])
+    res = milp(
+        cost,
+        constraints=cons,
+        integrality=integrality,
+        bounds=Bounds(0.0, 1.0),
+        options={"time_limit": time_limit_s, "disp": False},
+    )
+    x = res.x[:n_c] if res.x is not None else np.zeros(n_c)
+    chosen = [int(i) for i in np.flatnonzero(x > 0.5)]
+    bound = float(getattr(res, "mip_dual_bound", np.nan) or np.nan)
+    if res.status == 0:
+        bound = float(len(chosen))
+    return OptimumResult(chosen, res.status == 0, bound, str(res.message), time.perf_counter() - t0)

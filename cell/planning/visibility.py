@@ -1,0 +1,208 @@
+"""What each candidate viewpoint inspects: per face, visible, in the field of view, lit by the
+projector, and admissible for the study at the scale the camera reaches there.
+
+Camera model (the camera twin's pinhole conventions): the camera sits at ``standoff_mm`` from the
+part frame's origin looking at it, with a constant focal length chosen so that the scale at the
+origin, perpendicular to the optical axis, is the recipe's ``px_per_mm``:
+``focal_px = px_per_mm * standoff_mm``; the principal point is the sensor centre; pixel (i, j)
+has its centre at (i + 0.5, j + 0.5). The camera frame is x right, y down the image, z forward
+(the TCP frame of :class:`sim.robot.layout.CellLayout`). A face at depth z along the axis is seen
+at ``focal_px / z`` px/mm: the "scale the camera reaches on that face" looked up in the study.
+
+Lighting: the projector rides on the same tool at ``projector_offset_mm`` in the camera frame,
+so the lighting angle of a face is the angle between its normal and the direction from the face
+to the projector; it follows from the cell's geometry and is never chosen. The study's light
+lies in the plane of incidence opposite the camera; in the cell it may lie off that plane, and the
+planner uses the two polar angles (viewing and lighting) as the study defines them.
+
+A face counts as inspected when all of these hold (each kept as its own mask for diagnosis):
+front-facing (view angle < 90 deg), all three vertices project inside the sensor, the centroid
+and three interior points see the camera unoccluded by the part (ray casting, embree), the same
+points see the projector unoccluded and face it, and the success map at (scale, view, light)
+reaches chi.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from cell.planning.admissible import SuccessMap
+from cell.planning.parts import Part
+
+PoseFn = Callable[[float, float, float], np.ndarray]
+"""(yaw_deg, pitch_deg, standoff_mm) -> 4x4 camera-to-part transform (mm; camera x right, y down,
+z forward)."""
+
+# interior sample points of a face: the centroid and half-way from it to each vertex
+_SAMPLE_WEIGHTS = np.array(
+    [[1 / 3, 1 / 3, 1 / 3], [2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]]
+)
+_RAY_EPS_MM = 1e-3
+
+
+@dataclass(frozen=True)
+class Rig:
+    """The camera and projector as the planner sees them (lengths in mm)."""
+
+    standoff_mm: float = 300.0
+    px_per_mm: float = 15.0
+    sensor_px: tuple[int, int] = (2448, 2048)  # width, height (a 5 MP inspection camera)
+    projector_offset_mm: tuple[float, float, float] = (50.0, 0.0, 0.0)  # in the camera frame
+    roi_margin_px: int = 8
+    roi_align_px: int = 8
+
+    @property
+    def focal_px(self) -> float:
+        return self.px_per_mm * self.standoff_mm
+
+    @property
+    def principal_px(self) -> tuple[float, float]:
+        return self.sensor_px[0] / 2.0, self.sensor_px[1] / 2.0
+
+
+@dataclass(frozen=True)
+class Viewpoint:
+    yaw_deg: float
+    pitch_deg: float
+    camera_to_part: np.ndarray  # (4, 4)
+
+    @property
+    def position_mm(self) -> np.ndarray:
+        return self.camera_to_part[:3, 3]
+
+
+def candidate_grid(step_deg: float = 10.0, limit_deg: float = 80.0) -> list[tuple[float, float]]:
+    """(yaw, pitch) on a square grid, yaw-major, -limit..limit inclusive."""
+    n = round(limit_deg / step_deg)
+    vals = [float(k * step_deg) for k in range(-n, n + 1)]
+    return [(y, p) for y in vals for p in vals]
+
+
+def viewpoints(
+    grid: Sequence[tuple[float, float]], pose_fn: PoseFn, standoff_mm: float
+) -> list[Viewpoint]:
+    return [Viewpoint(y, p, np.asarray(pose_fn(y, p, standoff_mm), float)) for y, p in grid]
+
+
+@dataclass
+class Visibility:
+    """Per candidate (rows) and face (columns). ``inspected`` is what the planner covers."""
+
+    viewpoints: list[Viewpoint]
+    front: np.ndarray
+    in_fov: np.ndarray
+    visible: np.ndarray
+    lit: np.ndarray
+    admissible: np.ndarray
+    inspected: np.ndarray
+    scale_px_per_mm: np.ndarray  # float32
+    view_deg: np.ndarray  # float32
+    light_deg: np.ndarray  # float32
+    stats: dict[str, float] = field(default_factory=dict)
+
+
+def project(rig: Rig, camera_to_part: np.ndarray, points_mm: np.ndarray) -> np.ndarray:
+    """(N, 3) part-frame points -> (N, 3) of pixel u, v and depth z (mm)."""
+    part_to_cam = np.linalg.inv(camera_to_part)
+    p = points_mm @ part_to_cam[:3, :3].T + part_to_cam[:3, 3]
+    z = p[:, 2]
+    cx, cy = rig.principal_px
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = rig.focal_px * p[:, 0] / z + cx
+        v = rig.focal_px * p[:, 1] / z + cy
+    return np.column_stack([u, v, z])
+
+
+def _angle_deg(normals: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", normals, dirs), -1.0, 1.0)))
+
+
+def _unoccluded(
+    rays: trimesh.ray.ray_pyembree.RayMeshIntersector,
+    points: np.ndarray,  # (K, S, 3)
+    normals: np.ndarray,  # (K, 3)
+    target: np.ndarray,  # (3,)
+) -> np.ndarray:
+    """(K,) True where every sample point of a face sees ``target`` without hitting the part."""
+    k, s = points.shape[:2]
+    if k == 0:
+        return np.zeros(0, bool)
+    origins = points + normals[:, None, :] * _RAY_EPS_MM
+    d = target[None, None, :] - origins
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    # the target is outside the part, so any hit along the ray lies between the face and it
+    hit = rays.intersects_any(origins.reshape(-1, 3), d.reshape(-1, 3))
+    return np.asarray(~np.asarray(hit).reshape(k, s).any(axis=1))
+
+
+def evaluate(
+    part: Part,
+    views: Sequence[Viewpoint],
+    rig: Rig,
+    success: SuccessMap,
+    chi: float,
+) -> Visibility:
+    mesh = part.mesh
+    tri = np.asarray(mesh.triangles, dtype=np.float64)  # (F, 3, 3)
+    normals = np.asarray(mesh.face_normals, dtype=np.float64)
+    centroids = tri.mean(axis=1)
+    samples = np.einsum("sk,fkd->fsd", _SAMPLE_WEIGHTS, tri)  # (F, 4, 3)
+    rays = trimesh.ray.ray_pyembree.RayMeshIntersector(mesh)
+    c, f = len(views), len(tri)
+    masks = {k: np.zeros((c, f), bool) for k in ("front", "fov", "vis", "lit", "adm")}
+    scale = np.full((c, f), np.nan, np.float32)
+    view_a = np.full((c, f), np.nan, np.float32)
+    light_a = np.full((c, f), np.nan, np.float32)
+    w, h = rig.sensor_px
+    for i, vp in enumerate(views):
+        cam = vp.position_mm
+        proj_pos = vp.camera_to_part[:3, :3] @ np.asarray(rig.projector_offset_mm) + cam
+        to_cam = cam - centroids
+        to_cam /= np.linalg.norm(to_cam, axis=1, keepdims=True)
+        va = _angle_deg(normals, to_cam)
+        front = va < 90.0
+        uvz = project(rig, vp.camera_to_part, tri.reshape(-1, 3)).reshape(f, 3, 3)
+        inside = (uvz[..., 2] > 0) & (uvz[..., 0] >= 0) & (uvz[..., 0] <= w)
+        inside &= (uvz[..., 1] >= 0) & (uvz[..., 1] <= h)
+        fov = inside.all(axis=1)
+        vis = np.zeros(f, bool)
+        cand = np.flatnonzero(front & fov & part.inspectable)
+        vis[cand] = _unoccluded(rays, samples[cand], normals[cand], cam)
+        to_proj = proj_pos - centroids
+        to_proj /= np.linalg.norm(to_proj, axis=1, keepdims=True)
+        la = _angle_deg(normals, to_proj)
+        lit = np.zeros(f, bool)
+        cand = np.flatnonzero(vis & (la < 90.0))
+        lit[cand] = _unoccluded(rays, samples[cand], normals[cand], proj_pos)
+        depth = project(rig, vp.camera_to_part, centroids)[:, 2]
+        sc = rig.focal_px / np.where(depth > 0, depth, np.inf)
+        adm = success.admissible(sc, va, la, chi) & front
+        masks["front"][i], masks["fov"][i], masks["vis"][i] = front, fov, vis
+        masks["lit"][i], masks["adm"][i] = lit, adm
+        scale[i], view_a[i], light_a[i] = sc, va, la
+    inspected = masks["vis"] & masks["lit"] & masks["adm"] & masks["fov"]
+    inspected &= part.inspectable[None, :]
+    return Visibility(
+        list(views), masks["front"], masks["fov"], masks["vis"], masks["lit"], masks["adm"],
+        inspected, scale, view_a, light_a,
+    )  # fmt: skip
+
+
+def roi_for(rig: Rig, vp: Viewpoint, part: Part, faces: np.ndarray) -> tuple[int, int, int, int]:
+    """The sensor region (x, y, width, height px) holding ``faces`` in this capture, with the
+    rig's margin, aligned to ``roi_align_px`` and clipped to the sensor."""
+    w, h = rig.sensor_px
+    if len(faces) == 0:
+        return 0, 0, 0, 0
+    tri = np.asarray(part.mesh.triangles)[faces].reshape(-1, 3)
+    uv = project(rig, vp.camera_to_part, tri)[:, :2]
+    a = rig.roi_align_px
+    x0 = max(0, int(np.floor((uv[:, 0].min() - rig.roi_margin_px) / a)) * a)
+    y0 = max(0, int(np.floor((uv[:, 1].min() - rig.roi_margin_px) / a)) * a)
+    x1 = min(w, int(np.ceil((uv[:, 0].max() + rig.roi_margin_px) / a)) * a)
+    y1 = min(h, int(np.ceil((uv[:, 1].max() + rig.roi_margin_px) / a)) * a)
+    return x0, y0, x1 - x0, y1 - y0
