@@ -14,6 +14,7 @@ import logging
 import os
 import signal
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cell.cli.twin",
     "cell.cli.demo",
     "cell.cli.run",
+    "cell.cli.results",
     "sim.study.cli",
 )
 COMMAND_MODULES += ("sim.camera.cli_render",)
@@ -141,7 +143,7 @@ def _screen(dev: DeviceConfig, twin: TwinProcess | None) -> PatternScreen | None
 async def build_cell(
     config: CellConfig,
     *,
-    twin_args: dict[str, tuple[str, ...]] | None = None,
+    twin_args: Mapping[str, tuple[str, ...]] | None = None,
     clock: Clock | None = None,
     auto_start: bool = False,
 ) -> Cell:

@@ -19,7 +19,7 @@ from cell.packml import Command
 from cell.protocols.jsonlines import request
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run the main job on the simulated cell", description=__doc__)
     p.add_argument("--parts", type=int, default=3, help="parts the PLC twin feeds (default 3)")
     p.add_argument("--config", default=None, help="cell config YAML (default: built-in sim cell)")

@@ -15,7 +15,7 @@ from cell.packml import Command
 from cell.protocols.jsonlines import request
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run the cell controller from a config (foreground)")
     p.add_argument("--config", default=None, help="cell config YAML (default: built-in sim cell)")
     p.add_argument("--operator-port", type=int, default=15000, help="operator port (0 = free)")

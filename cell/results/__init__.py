@@ -1,0 +1,1 @@
+"""Inspection results: the SQLite store and its exports."""

@@ -1,0 +1,317 @@
+"""The results store: SQLite (WAL) for parts, captures, defects and verdicts, images beside it.
+
+Crash rule: a part's row is written when its cycle *starts* (verdict NULL = in progress) and
+completed in one transaction when it ends. On opening, :meth:`ResultStore.recover` marks every
+part still in progress INCOMPLETE with the reason, so after any crash each record is either
+complete or INCOMPLETE — never silently missing or OK. Images are written to a temporary name
+and renamed, so a PNG on disk is always whole.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sqlite3
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+_DDL = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS parts (
+    id INTEGER PRIMARY KEY,
+    serial INTEGER NOT NULL,
+    recipe_id INTEGER NOT NULL,
+    recipe_name TEXT,
+    recipe_version INTEGER,
+    golden_version TEXT,
+    started_at REAL NOT NULL,
+    finished_at REAL,
+    verdict TEXT CHECK (verdict IN ('OK', 'NOK', 'INCOMPLETE')),
+    reason TEXT,
+    cycle_s REAL,
+    timings TEXT
+);
+CREATE INDEX IF NOT EXISTS parts_serial ON parts(serial);
+CREATE TABLE IF NOT EXISTS captures (
+    id INTEGER PRIMARY KEY,
+    part_id INTEGER NOT NULL REFERENCES parts(id),
+    idx INTEGER NOT NULL,
+    yaw_deg REAL, pitch_deg REAL,
+    image_path TEXT, overlay_path TEXT,
+    dx_px REAL, dy_px REAL, quality REAL,
+    outcome TEXT, reason TEXT,
+    timings TEXT
+);
+CREATE TABLE IF NOT EXISTS defects (
+    id INTEGER PRIMARY KEY,
+    part_id INTEGER NOT NULL REFERENCES parts(id),
+    capture_id INTEGER REFERENCES captures(id),
+    polarity TEXT, area_px INTEGER, contrast_dn REAL,
+    x_px REAL, y_px REAL,
+    x_mm REAL, y_mm REAL, z_mm REAL,
+    merged_into INTEGER REFERENCES defects(id)
+);
+"""
+
+
+@dataclass(frozen=True)
+class PartRow:
+    id: int
+    serial: int
+    recipe_id: int
+    recipe_name: str | None
+    recipe_version: int | None
+    golden_version: str | None
+    started_at: float
+    finished_at: float | None
+    verdict: str | None
+    reason: str | None
+    cycle_s: float | None
+    timings: str | None
+
+
+class ResultStore:
+    """One store per cell: ``DIR/results.sqlite`` and ``DIR/images/``."""
+
+    def __init__(self, directory: str | Path) -> None:
+        self.dir = Path(directory)
+        self._db: sqlite3.Connection | None = None
+
+    # ----------------------------------------------------------------- lifecycle
+    def open(self) -> list[int]:
+        """Open (creating if needed) and recover; returns the ids of recovered parts."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        (self.dir / "images").mkdir(exist_ok=True)
+        db = sqlite3.connect(self.dir / "results.sqlite", isolation_level=None, timeout=10)
+        db.execute("PRAGMA journal_mode=WAL")
+        db.execute("PRAGMA synchronous=FULL")  # a finished verdict survives power loss
+        db.execute("PRAGMA foreign_keys=ON")
+        db.executescript(_DDL)
+        db.execute(
+            "INSERT OR IGNORE INTO meta(key, value) VALUES ('schema_version', ?)",
+            (str(SCHEMA_VERSION),),
+        )
+        self._db = db
+        return self.recover()
+
+    def close(self) -> None:
+        if self._db is not None:
+            self._db.close()
+            self._db = None
+
+    def __enter__(self) -> ResultStore:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def db(self) -> sqlite3.Connection:
+        if self._db is None:
+            raise RuntimeError("result store is not open")
+        return self._db
+
+    def recover(self) -> list[int]:
+        rows = self.db.execute("SELECT id FROM parts WHERE verdict IS NULL").fetchall()
+        ids = [int(r[0]) for r in rows]
+        if ids:
+            with self._tx():
+                self.db.execute(
+                    "UPDATE parts SET verdict='INCOMPLETE', finished_at=?, reason="
+                    "'controller stopped during the cycle (recovered at start-up)' "
+                    "WHERE verdict IS NULL",
+                    (time.time(),),
+                )
+        return ids
+
+    # ----------------------------------------------------------------- writing
+    def begin_part(
+        self,
+        serial: int,
+        recipe_id: int,
+        recipe_name: str | None = None,
+        recipe_version: int | None = None,
+        golden_version: str | None = None,
+    ) -> int:
+        with self._tx():
+            cur = self.db.execute(
+                "INSERT INTO parts(serial, recipe_id, recipe_name, recipe_version, golden_version,"
+                " started_at) VALUES (?, ?, ?, ?, ?, ?)",
+                (serial, recipe_id, recipe_name, recipe_version, golden_version, time.time()),
+            )
+        return int(cur.lastrowid or 0)
+
+    def save_image(self, part_id: int, name: str, image: np.ndarray) -> str:
+        """Write a PNG under images/PART/ atomically; returns its path relative to the store."""
+        rel = Path("images") / f"{part_id:08d}" / f"{name}.png"
+        path = self.dir / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.stem + ".tmp.png")
+        bgr = image[..., ::-1] if image.ndim == 3 and image.shape[2] == 3 else image
+        if not cv2.imwrite(str(tmp), np.ascontiguousarray(bgr)):
+            raise OSError(f"could not write {tmp}")
+        tmp.replace(path)
+        return str(rel)
+
+    def add_capture(
+        self,
+        part_id: int,
+        idx: int,
+        *,
+        yaw_deg: float,
+        pitch_deg: float,
+        image_path: str | None,
+        overlay_path: str | None,
+        dx_px: float | None,
+        dy_px: float | None,
+        quality: float | None,
+        outcome: str,
+        reason: str,
+        timings: dict[str, float] | None = None,
+    ) -> int:
+        with self._tx():
+            cur = self.db.execute(
+                "INSERT INTO captures(part_id, idx, yaw_deg, pitch_deg, image_path, overlay_path,"
+                " dx_px, dy_px, quality, outcome, reason, timings)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    part_id,
+                    idx,
+                    yaw_deg,
+                    pitch_deg,
+                    image_path,
+                    overlay_path,
+                    dx_px,
+                    dy_px,
+                    quality,
+                    outcome,
+                    reason,
+                    json.dumps(timings or {}),
+                ),
+            )
+        return int(cur.lastrowid or 0)
+
+    def add_defects(
+        self, part_id: int, capture_id: int | None, defects: Sequence[dict[str, Any]]
+    ) -> list[int]:
+        ids: list[int] = []
+        with self._tx():
+            for d in defects:
+                cur = self.db.execute(
+                    "INSERT INTO defects(part_id, capture_id, polarity, area_px, contrast_dn,"
+                    " x_px, y_px, x_mm, y_mm, z_mm, merged_into)"
+                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (
+                        part_id,
+                        capture_id,
+                        d.get("polarity"),
+                        d.get("area_px"),
+                        d.get("contrast_dn"),
+                        d.get("x_px"),
+                        d.get("y_px"),
+                        d.get("x_mm"),
+                        d.get("y_mm"),
+                        d.get("z_mm"),
+                        d.get("merged_into"),
+                    ),
+                )
+                ids.append(int(cur.lastrowid or 0))
+        return ids
+
+    def finish_part(
+        self,
+        part_id: int,
+        verdict: str,
+        reason: str,
+        cycle_s: float,
+        timings: dict[str, float] | None = None,
+    ) -> None:
+        if verdict not in ("OK", "NOK", "INCOMPLETE"):
+            raise ValueError(f"verdict must be OK, NOK or INCOMPLETE, got {verdict!r}")
+        with self._tx():
+            self.db.execute(
+                "UPDATE parts SET verdict=?, reason=?, cycle_s=?, finished_at=?, timings=?"
+                " WHERE id=? AND verdict IS NULL",
+                (verdict, reason, cycle_s, time.time(), json.dumps(timings or {}), part_id),
+            )
+
+    # ----------------------------------------------------------------- reading
+    def parts(self, limit: int | None = None) -> list[PartRow]:
+        q = "SELECT * FROM parts ORDER BY id DESC" + (f" LIMIT {int(limit)}" if limit else "")
+        return [PartRow(*row) for row in self.db.execute(q).fetchall()]
+
+    def defects_of(self, part_id: int) -> list[dict[str, Any]]:
+        cur = self.db.execute("SELECT * FROM defects WHERE part_id=? ORDER BY id", (part_id,))
+        cols = [c[0] for c in cur.description]
+        return [dict(zip(cols, row, strict=True)) for row in cur.fetchall()]
+
+    def captures_of(self, part_id: int) -> list[dict[str, Any]]:
+        cur = self.db.execute("SELECT * FROM captures WHERE part_id=? ORDER BY idx", (part_id,))
+        cols = [c[0] for c in cur.description]
+        return [dict(zip(cols, row, strict=True)) for row in cur.fetchall()]
+
+    def export_csv(self, path: str | Path) -> int:
+        rows = list(reversed(self.parts()))
+        with open(path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(
+                [
+                    "id",
+                    "serial",
+                    "recipe_id",
+                    "recipe_name",
+                    "recipe_version",
+                    "golden_version",
+                    "started_at",
+                    "finished_at",
+                    "verdict",
+                    "reason",
+                    "cycle_s",
+                    "defects",
+                ]
+            )
+            for r in rows:
+                n = self.db.execute(
+                    "SELECT COUNT(*) FROM defects WHERE part_id=? AND merged_into IS NULL", (r.id,)
+                ).fetchone()[0]
+                w.writerow(
+                    [
+                        r.id,
+                        r.serial,
+                        r.recipe_id,
+                        r.recipe_name,
+                        r.recipe_version,
+                        r.golden_version,
+                        r.started_at,
+                        r.finished_at,
+                        r.verdict,
+                        r.reason,
+                        r.cycle_s,
+                        n,
+                    ]
+                )
+        return len(rows)
+
+    # ----------------------------------------------------------------- helpers
+    def _tx(self) -> _Transaction:
+        return _Transaction(self.db)
+
+
+class _Transaction:
+    def __init__(self, db: sqlite3.Connection) -> None:
+        self.db = db
+
+    def __enter__(self) -> None:
+        self.db.execute("BEGIN IMMEDIATE")
+
+    def __exit__(self, exc_type: object, *_: object) -> None:
+        self.db.execute("ROLLBACK" if exc_type else "COMMIT")
