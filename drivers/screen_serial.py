@@ -442,6 +442,11 @@ class SerialPatternScreen(DeviceBase):
         port, self._port = self._port, None
         self._needs_sync = True
         if port is not None:
+            # pyserial's socket:// close() skips closing its socket when shutdown() fails (the
+            # peer reset the connection), which leaks it: close that socket ourselves.
+            sock = getattr(port, "_socket", None)
             # Closing a link that is already gone must not hide why it went.
             with contextlib.suppress(serial.SerialException, OSError):
                 port.close()
+            if sock is not None:
+                sock.close()

@@ -174,7 +174,7 @@ class ScreenFirmware:
         return DisplayState(
             source=source,
             brightness_pct=self._brightness_pct,
-            since_s=self.clock.now_s(),
+            since_s=round(self.clock.now_s(), 6),  # the wire carries microseconds
             width_px=self.width_px,
             height_px=self.height_px,
             pattern=pattern,
