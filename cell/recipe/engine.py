@@ -1,0 +1,260 @@
+"""The recipe engine: executes a compiled plan over the device protocols, one flat loop.
+
+Steps that can overlap do: a Move, a ShowPattern and a Configure are started together and
+awaited only at the next Settle, so the pattern is uploaded while the robot moves; each Compare
+runs in a worker thread (OpenCV releases the GIL) while the robot goes to the next capture. A
+cycle therefore costs about motion plus settling plus exposures, and the last compare.
+
+Verdict rule (docs/decisions/0002-verdict-safety.md): OK only when every capture was taken,
+registered and found clean. A defect seen anywhere makes it NOK. Otherwise any failed, timed-out,
+unalignable or interrupted step makes it INCOMPLETE.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass, field
+from typing import Any, assert_never
+
+from cell.clock import Clock
+from cell.hal import Camera, DeviceError, Frame, PatternScreen, Pose, Robot
+from cell.inspection import Outcome, PartInfo
+from cell.recipe.golden import GoldenSet
+from cell.recipe.plan import (
+    Capture,
+    Compare,
+    Configure,
+    Move,
+    Plan,
+    Report,
+    Settle,
+    ShowPattern,
+)
+from cell.status import Verdict
+from cell.vision.compare import CompareResult, CompareSettings, compare, overlay
+
+log = logging.getLogger(__name__)
+
+Locate = Callable[[int, Pose, tuple[float, float]], tuple[float, float, float] | None]
+"""(capture index, actual TCP pose, blob centroid px) -> point on the part [mm], or None."""
+
+
+@dataclass
+class CaptureRecord:
+    index: int
+    frame: Frame | None = None
+    tcp_pose: Pose | None = None
+    result: CompareResult | None = None
+    error: str | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class CycleRecord:
+    """Everything one part's cycle produced, for the results store and the report."""
+
+    part: PartInfo
+    plan: Plan
+    captures: list[CaptureRecord]
+    defects: list[dict[str, Any]]
+    outcome: Outcome
+    timings: dict[str, float]
+
+
+class RecipeEngine:
+    """Runs plans on the cell's devices. ``on_cycle`` receives every finished CycleRecord."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        screen: PatternScreen,
+        camera: Camera,
+        clock: Clock,
+        locate: Locate | None = None,
+        on_cycle: Callable[[CycleRecord], Awaitable[None] | None] | None = None,
+    ) -> None:
+        self.robot = robot
+        self.screen = screen
+        self.camera = camera
+        self.clock = clock
+        self.locate = locate
+        self.on_cycle = on_cycle
+        self._shown: tuple[Any, float] | None = None
+
+    async def run(self, plan: Plan, golden: GoldenSet | None, part: PartInfo) -> CycleRecord:
+        t0 = time.perf_counter()
+        recipe = plan.recipe
+        records = [CaptureRecord(i) for i in range(len(recipe.captures))]
+        pending: list[asyncio.Task[Any]] = []
+        compares: dict[int, asyncio.Task[CompareResult]] = {}
+        timings = {"motion_s": 0.0, "settle_s": 0.0, "exposure_s": 0.0, "compare_wait_s": 0.0}
+        failures: list[str] = []
+        settings = CompareSettings(
+            min_quality=recipe.detection.min_quality,
+            max_shift_px=recipe.detection.max_shift_px,
+            min_area_px=recipe.detection.min_area_px,
+        )
+        try:
+            for step in plan.steps:
+                if isinstance(step, Move):
+                    pending.append(asyncio.create_task(self.robot.move_pose(step.pose)))
+                elif isinstance(step, ShowPattern):
+                    if self._shown != (step.spec, step.brightness_pct):
+                        pending.append(asyncio.create_task(self._show(step)))
+                elif isinstance(step, Configure):
+                    pending.append(asyncio.create_task(self.camera.configure(step.settings)))
+                elif isinstance(step, Settle):
+                    tm = time.perf_counter()
+                    await self._await_all(pending)
+                    pending = []
+                    timings["motion_s"] += time.perf_counter() - tm
+                    await self.clock.sleep(step.seconds)
+                    timings["settle_s"] += step.seconds
+                elif isinstance(step, Capture):
+                    rec = records[step.capture]
+                    tc = time.perf_counter()
+                    frame, pose = await asyncio.gather(
+                        self.camera.capture(), self.robot.actual_pose()
+                    )
+                    rec.frame, rec.tcp_pose = frame, pose
+                    rec.timings["capture_s"] = time.perf_counter() - tc
+                    timings["exposure_s"] += frame.settings.exposure_us * 1e-6
+                elif isinstance(step, Compare):
+                    rec = records[step.capture]
+                    if golden is None or rec.frame is None:
+                        rec.error = "no golden data" if golden is None else "no frame"
+                        continue
+                    model = golden.models[step.capture]
+                    compares[step.capture] = asyncio.create_task(
+                        asyncio.to_thread(compare, model, rec.frame.image, settings)
+                    )
+                elif isinstance(step, Report):
+                    tw = time.perf_counter()
+                    for i, task in compares.items():
+                        try:
+                            records[i].result = await task
+                        except ValueError as exc:  # shape/dtype mismatch with the golden data
+                            records[i].error = f"compare failed: {exc}"
+                    timings["compare_wait_s"] = time.perf_counter() - tw
+                else:
+                    assert_never(step)
+        except DeviceError as exc:
+            failures.append(str(exc))
+        except asyncio.CancelledError:
+            for t in [*pending, *compares.values()]:
+                t.cancel()
+            raise
+        finally:
+            for t in pending:
+                t.cancel()
+        for t in compares.values():
+            if not t.done():
+                t.cancel()
+        defects = self._defects(plan, records)
+        outcome = self._decide(records, defects, failures)
+        timings["cycle_s"] = time.perf_counter() - t0
+        timings["overhead_s"] = max(
+            0.0,
+            timings["cycle_s"] - timings["motion_s"] - timings["settle_s"] - timings["exposure_s"],
+        )
+        record = CycleRecord(part, plan, records, defects, outcome, timings)
+        if self.on_cycle is not None:
+            res = self.on_cycle(record)
+            if asyncio.iscoroutine(res):
+                await res
+        return record
+
+    async def _show(self, step: ShowPattern) -> None:
+        await self.screen.set_brightness(step.brightness_pct)
+        await self.screen.show_pattern(step.spec)
+        self._shown = (step.spec, step.brightness_pct)
+
+    @staticmethod
+    async def _await_all(tasks: list[asyncio.Task[Any]]) -> None:
+        """Wait for every task; the first device error is raised after all have ended."""
+        results = await asyncio.gather(*tasks, return_exceptions=True)
+        for r in results:
+            if isinstance(r, BaseException):
+                raise r
+
+    def _defects(self, plan: Plan, records: list[CaptureRecord]) -> list[dict[str, Any]]:
+        """Blobs of every capture, placed on the part where possible; one defect seen in two
+        captures (closer than merge_distance_mm on the part) is reported once."""
+        merge_mm = plan.recipe.detection.merge_distance_mm
+        out: list[dict[str, Any]] = []
+        for rec in records:
+            if rec.result is None or rec.result.unalignable:
+                continue
+            for blob in rec.result.blobs:
+                d: dict[str, Any] = {
+                    "capture": rec.index,
+                    "polarity": blob.polarity,
+                    "area_px": blob.area_px,
+                    "contrast_dn": blob.contrast_dn,
+                    "x_px": blob.centroid_px[0],
+                    "y_px": blob.centroid_px[1],
+                    "x_mm": None,
+                    "y_mm": None,
+                    "z_mm": None,
+                    "merged_into": None,
+                }
+                if self.locate is not None and rec.tcp_pose is not None:
+                    p = self.locate(rec.index, rec.tcp_pose, blob.centroid_px)
+                    if p is not None:
+                        d["x_mm"], d["y_mm"], d["z_mm"] = p
+                        for j, other in enumerate(out):
+                            if other["merged_into"] is None and other["x_mm"] is not None:
+                                dist = (
+                                    sum(
+                                        (a - b) ** 2
+                                        for a, b in zip(
+                                            p,
+                                            (other["x_mm"], other["y_mm"], other["z_mm"]),
+                                            strict=True,
+                                        )
+                                    )
+                                    ** 0.5
+                                )
+                                if dist <= merge_mm:
+                                    d["merged_into"] = j
+                                    break
+                out.append(d)
+        return out
+
+    @staticmethod
+    def _decide(
+        records: list[CaptureRecord], defects: list[dict[str, Any]], failures: list[str]
+    ) -> Outcome:
+        problems = list(failures)
+        for rec in records:
+            if rec.error:
+                problems.append(f"capture {rec.index}: {rec.error}")
+            elif rec.frame is None:
+                problems.append(f"capture {rec.index}: not taken")
+            elif rec.result is None:
+                problems.append(f"capture {rec.index}: not compared")
+            elif rec.result.unalignable:
+                problems.append(f"capture {rec.index}: unalignable ({rec.result.reason})")
+        distinct = [d for d in defects if d["merged_into"] is None]
+        details = {"defects": len(distinct), "problems": problems}
+        if distinct:
+            where = sorted({d["capture"] for d in distinct})
+            reason = f"{len(distinct)} defect(s) in capture(s) {where}"
+            if problems:
+                reason += f"; also incomplete: {'; '.join(problems)}"
+            return Outcome(Verdict.NOK, reason, details)
+        if problems:
+            return Outcome(Verdict.INCOMPLETE, "; ".join(problems), details)
+        return Outcome(Verdict.OK, f"{len(records)} capture(s) clean", details)
+
+
+def overlays(record: CycleRecord) -> dict[int, Any]:
+    """Overlay pictures per capture (defects outlined), for the store and the report."""
+    out = {}
+    for rec in record.captures:
+        if rec.frame is not None and rec.result is not None:
+            out[rec.index] = overlay(rec.frame.image, rec.result)
+    return out

@@ -1,0 +1,146 @@
+"""A recipe compiled to a plan: a flat tuple of small frozen steps from a closed set.
+
+Steps: :class:`Move` (robot to a capture pose), :class:`ShowPattern`, :class:`Configure`
+(camera settings), :class:`Settle`, :class:`Capture`, :class:`Compare`, :class:`Report` (the
+verdict handed to the controller, which signals the PLC in its handshake). A plan can be
+checked with no device (:func:`dry_run`): reachability of every pose, sensor region inside the
+sensor, exposures in range, golden data for every capture.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from cell.hal import CameraSettings, PatternSpec, Pose, Roi
+from cell.recipe.golden import GoldenSet
+from cell.recipe.schema import Recipe
+
+
+@dataclass(frozen=True)
+class Move:
+    capture: int
+    pose: Pose  # TCP in the robot base frame
+
+
+@dataclass(frozen=True)
+class ShowPattern:
+    spec: PatternSpec
+    brightness_pct: float
+
+
+@dataclass(frozen=True)
+class Configure:
+    settings: CameraSettings
+
+
+@dataclass(frozen=True)
+class Settle:
+    seconds: float
+
+
+@dataclass(frozen=True)
+class Capture:
+    capture: int
+
+
+@dataclass(frozen=True)
+class Compare:
+    capture: int
+
+
+@dataclass(frozen=True)
+class Report:
+    pass
+
+
+Step = Move | ShowPattern | Configure | Settle | Capture | Compare | Report
+
+
+@dataclass(frozen=True)
+class Plan:
+    recipe: Recipe
+    steps: tuple[Step, ...]
+    poses: tuple[Pose, ...]
+
+    def summary(self) -> str:
+        counts: dict[str, int] = {}
+        for s in self.steps:
+            counts[type(s).__name__] = counts.get(type(s).__name__, 0) + 1
+        parts = ", ".join(f"{n} {k}" for k, n in counts.items())
+        return (
+            f"recipe {self.recipe.name} v{self.recipe.version}: {len(self.steps)} steps ({parts})"
+        )
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What the cell's devices accept, for the dry run."""
+
+    sensor_width_px: int
+    sensor_height_px: int
+    exposure_min_us: float = 10.0
+    exposure_max_us: float = 1_000_000.0
+
+
+PoseFor = Callable[[float, float, float], Pose]
+"""(yaw_deg, pitch_deg, standoff_mm) -> TCP pose in the base frame."""
+
+Reach = Callable[[Pose], str | None]
+"""None when the robot reaches the pose without collision, else why not."""
+
+
+def compile_plan(recipe: Recipe, pose_for: PoseFor, projector_px_per_mm: float) -> Plan:
+    spec = PatternSpec(
+        kind=recipe.pattern.kind,
+        cell_px=max(1, round(recipe.pattern.rog_mm * projector_px_per_mm)),
+        levels=recipe.pattern.levels,
+        colour=recipe.pattern.colour,
+    )
+    steps: list[Step] = [ShowPattern(spec, recipe.pattern.brightness_pct)]
+    poses: list[Pose] = []
+    for i, cap in enumerate(recipe.captures):
+        pose = pose_for(cap.yaw_deg, cap.pitch_deg, cap.standoff_mm)
+        poses.append(pose)
+        settings = CameraSettings(
+            exposure_us=cap.exposure_us or recipe.camera.exposure_us,
+            gain_db=recipe.camera.gain_db,
+            roi=cap.roi,
+            pixel_format=recipe.camera.pixel_format,
+        )
+        steps += [Move(i, pose), Configure(settings), Settle(cap.settle_s), Capture(i), Compare(i)]
+    steps.append(Report())
+    return Plan(recipe, tuple(steps), tuple(poses))
+
+
+def dry_run(plan: Plan, limits: Limits, reach: Reach | None, golden: GoldenSet | None) -> list[str]:
+    """Every problem that would stop this plan, checked with no device; empty when it can run."""
+    problems: list[str] = []
+    for step in plan.steps:
+        if isinstance(step, Move) and reach is not None:
+            why = reach(step.pose)
+            if why:
+                problems.append(f"capture {step.capture}: pose not reachable: {why}")
+        elif isinstance(step, Configure):
+            s = step.settings
+            if not (limits.exposure_min_us <= s.exposure_us <= limits.exposure_max_us):
+                problems.append(
+                    f"exposure {s.exposure_us} us outside {limits.exposure_min_us}.."
+                    f"{limits.exposure_max_us} us"
+                )
+            roi = s.roi or Roi(0, 0, limits.sensor_width_px, limits.sensor_height_px)
+            if not roi.fits(limits.sensor_width_px, limits.sensor_height_px):
+                problems.append(
+                    f"sensor region {roi} outside the {limits.sensor_width_px} x "
+                    f"{limits.sensor_height_px} sensor"
+                )
+    if golden is None:
+        problems.append(f"no golden data at {plan.recipe.golden_dir()}: run `cell teach` first")
+    else:
+        problems += golden.problems_for(plan.recipe)
+    return problems
+
+
+def golden_path(recipe: Recipe) -> Path:
+    return recipe.golden_dir()

@@ -1,0 +1,194 @@
+"""The recipe engine over scripted Fake devices: step order, overlap, verdicts, failures."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from cell.clock import ManualClock
+from cell.hal import CameraSettings, DeviceTimeout, DisplayState, Frame, RobotSafety
+from cell.inspection import PartInfo
+from cell.recipe import golden as golden_mod
+from cell.recipe.engine import RecipeEngine
+from cell.recipe.plan import Limits, compile_plan, dry_run
+from cell.recipe.schema import load_recipe
+from cell.status import Verdict
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def texture(seed=0, shape=(240, 256)):
+    rng = np.random.default_rng(seed)
+    small = rng.uniform(0, 255, (shape[0] // 8, shape[1] // 8, 3)).astype(np.float32)
+    return np.clip(cv2.resize(small, shape[::-1], interpolation=cv2.INTER_CUBIC), 0, 255)
+
+
+class Log(list):
+    def add(self, what):
+        self.append(what)
+
+
+class FakeRobot:
+    name = "robot"
+
+    def __init__(self, log):
+        self.log, self.pose = log, (0.0,) * 6
+
+    async def move_pose(self, pose, speed_m_s=0.25, accel_m_s2=1.2):
+        self.log.add("move start")
+        await asyncio.sleep(0.01)
+        self.pose = tuple(pose)
+        self.log.add("move end")
+
+    async def actual_pose(self):
+        return self.pose
+
+    async def safety(self):
+        return RobotSafety(False, False)
+
+
+class FakeScreen:
+    name = "screen"
+
+    def __init__(self, log):
+        self.log = log
+
+    async def set_brightness(self, pct):
+        self.log.add("brightness")
+
+    async def show_pattern(self, spec):
+        self.log.add("pattern")
+        return DisplayState("pattern", 80.0, 0.0, 1920, 1080, spec)
+
+
+class FakeCamera:
+    name = "camera"
+
+    def __init__(self, log, images, fail_at=None):
+        self.log, self.images, self.fail_at, self.n = log, images, fail_at, 0
+        self.settings = CameraSettings(1000.0)
+
+    async def configure(self, settings):
+        self.settings = settings
+        return settings
+
+    async def capture(self, timeout_s=5.0):
+        self.log.add("capture")
+        if self.fail_at == self.n:
+            raise DeviceTimeout("camera", "no frame")
+        img = self.images[self.n % len(self.images)]
+        self.n += 1
+        return Frame(img, 0.0, self.settings, self.n)
+
+
+def recipe(tmp_path, captures=2):
+    text = (ROOT / "recipes" / "plate.yaml").read_text()
+    text = text.replace(
+        "captures:\n  - {yaw_deg: 0, pitch_deg: 0, standoff_mm: 300}",
+        "captures:\n"
+        + "".join(
+            f"  - {{yaw_deg: {10 * i}, pitch_deg: 0, standoff_mm: 300}}\n" for i in range(captures)
+        ),
+    )
+    p = tmp_path / "r.yaml"
+    p.write_text(text.replace("path: golden/plate-12mm", f"path: {tmp_path / 'golden'}"))
+    return load_recipe(p)
+
+
+def golden_for(rec, base):
+    goods = [
+        [
+            np.clip(base + np.random.default_rng(s).normal(0, 1, base.shape), 0, 255).astype(
+                np.uint8
+            )
+            for s in range(4)
+        ]
+        for _ in rec.captures
+    ]
+    models = [golden_mod.teach_capture(g, golden_mod.thresholds_of(rec)) for g in goods]
+    return golden_mod.save(rec, models)
+
+
+def pose_for(yaw, pitch, standoff):
+    return (0.0, 0.0, standoff / 1000, 0.0, 0.0, 0.0)
+
+
+@pytest.fixture
+def setup(tmp_path):
+    rec = recipe(tmp_path)
+    base = texture()
+    gold = golden_for(rec, base)
+    plan = compile_plan(rec, pose_for, projector_px_per_mm=40)
+    return rec, base, gold, plan
+
+
+async def run(plan, gold, images, fail_at=None):
+    log = Log()
+    engine = RecipeEngine(
+        FakeRobot(log), FakeScreen(log), FakeCamera(log, images, fail_at), ManualClock()
+    )
+    record = await engine.run(plan, gold, PartInfo(1, 1))
+    return record, log
+
+
+async def test_good_part_is_ok_and_pattern_overlaps_the_move(setup):
+    _, base, gold, plan = setup
+    record, log = await run(plan, gold, [base.astype(np.uint8)])
+    assert record.outcome.verdict is Verdict.OK, record.outcome.reason
+    # pattern and brightness were sent between the first move's start and end
+    assert log.index("pattern") < log.index("move end")
+    assert log.count("pattern") == 1 and log.count("capture") == 2
+    assert record.timings["overhead_s"] >= 0
+
+
+async def test_defect_makes_nok(setup):
+    _, base, gold, plan = setup
+    bad = base.astype(np.uint8).copy()
+    bad[100:110, 120:130] = 255
+    record, _ = await run(plan, gold, [base.astype(np.uint8), bad])
+    assert record.outcome.verdict is Verdict.NOK
+    assert record.defects and record.defects[0]["capture"] == 1
+
+
+async def test_camera_timeout_makes_incomplete_never_ok(setup):
+    _, base, gold, plan = setup
+    record, _ = await run(plan, gold, [base.astype(np.uint8)], fail_at=1)
+    assert record.outcome.verdict is Verdict.INCOMPLETE
+    assert "no frame" in record.outcome.reason
+
+
+async def test_unalignable_is_incomplete_not_nok(setup):
+    _, base, gold, plan = setup
+    noise = np.random.default_rng(3).integers(0, 255, base.shape, dtype=np.uint8)
+    record, _ = await run(plan, gold, [base.astype(np.uint8), noise])
+    assert record.outcome.verdict is Verdict.INCOMPLETE
+    assert "unalignable" in record.outcome.reason
+
+
+async def test_no_golden_data_is_incomplete(setup):
+    _, base, _, plan = setup
+    record, _ = await run(plan, None, [base.astype(np.uint8)])
+    assert record.outcome.verdict is Verdict.INCOMPLETE
+
+
+def test_dry_run_reports_every_problem(tmp_path):
+    rec = recipe(tmp_path)
+    plan = compile_plan(rec, pose_for, 40)
+    problems = dry_run(
+        plan,
+        Limits(100, 100, exposure_max_us=1000),
+        reach=lambda pose: "collides with the table",
+        golden=None,
+    )
+    text = "\n".join(problems)
+    assert "pose not reachable: collides" in text
+    assert "exposure 2000.0 us outside" in text
+    assert "no golden data" in text
+    gold = golden_for(rec, texture())
+    assert dry_run(plan, Limits(2048, 2048), reach=lambda p: None, golden=gold) == []
+    again = golden_mod.load(rec)
+    assert again is not None and again.version == gold.version
