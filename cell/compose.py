@@ -34,6 +34,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cell.cli.run",
     "cell.cli.results",
     "sim.study.cli",
+    "sim.study.bench",
 )
 COMMAND_MODULES += ("sim.camera.cli_render",)
 

@@ -1,0 +1,297 @@
+"""``cell bench tradeoff``: what each engine's quality costs in time and leaves in error.
+
+    cell bench tradeoff --out runs/tradeoff [--quick]
+
+Fixed scenes (both materials; bright-field, view = light = 30 deg, and off-specular, view 30,
+light 60; 1 and 15 px/mm; projector and screen emitters; interlaced-xy 0.3 mm regions and 25
+craters, so pattern edges and defect slopes are both in the picture) are rendered by every
+preset of the fast engine (GL), the numpy reference where it is cheap, and Mitsuba at several
+sample counts. Each image is compared with a converged reference: Mitsuba at a high sample count
+with another seed. Mitsuba is the reference because it is independent of the fast engines (its
+own sampling, texture and Fresnel code): measured against it, the fast engine's error includes
+its modelling shortcuts, not only its discretisation. Mitsuba renders Smith G and the defects as
+a normal map (the cheap path), so here the fast engines run with Smith G and the cheap path too;
+the parallax path is checked against the numpy engine by the camera helpers' tests. See sim.study.tradeoff for the error measure and the speed-up rule.
+
+Each engine family runs in its own process, one after the other (Mesa's and Dr.Jit's LLVM never
+share a process, and timings do not compete); each render is timed after an untimed warm-up
+render of the same scene. Writes DIR/tradeoff.csv, DIR/tradeoff.png, DIR/speedup.csv,
+DIR/success_vs_quality.csv and DIR/tradeoff.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import statistics
+import sys
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from functools import partial
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cell.patterns import study_levels
+from sim.camera import plate
+from sim.camera.engines import get_engine
+from sim.camera.quality import PRESETS, Quality
+from sim.camera.scene import MATERIALS, Defects, Lighting, Scene
+from sim.camera.sensor import STUDY_EXPOSURE, Sensor
+from sim.study import metric, tradeoff
+
+TARGET = 0.01
+GEOMETRIES = {"bright": (30.0, 30.0), "off": (30.0, 60.0)}  # (view_deg, light_deg)
+
+
+def bench_scene(emitter: str, material: str, geometry: str, px_per_mm: float) -> Scene:
+    view, light = GEOMETRIES[geometry]
+    return Scene(
+        material=MATERIALS[material],
+        lighting=Lighting("interlaced-xy", 0.3, study_levels("interlaced-xy", 0.3)),
+        defects=Defects("crater"),
+        view_deg=view,
+        light_deg=light,
+        px_per_mm=px_per_mm,
+        emitter=emitter,  # type: ignore[arg-type]
+        exposure=STUDY_EXPOSURE,
+    )
+
+
+def bench_scenes(quick: bool) -> dict[str, Scene]:
+    materials = ("metal",) if quick else ("metal", "dielectric")
+    scales = (15.0,) if quick else (1.0, 15.0)
+    return {
+        f"{em}-{mat}-{geo}-{s:g}px": bench_scene(em, mat, geo, s)
+        for em in ("projector", "screen")
+        for mat in materials
+        for geo in GEOMETRIES
+        for s in scales
+    }
+
+
+@dataclass(frozen=True)
+class Config:
+    """One engine set-up: ``preset`` is a quality preset name or ``spp<N>`` for Mitsuba."""
+
+    engine: str
+    preset: str
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    emitters: tuple[str, ...] = ("projector", "screen")
+
+
+def configs(quick: bool) -> tuple[list[Config], Config]:
+    # Smith G and the cheap (normal-map) path, as Mitsuba renders them: like for like.
+    gl = {"g": "smith", "full_path": False}
+    np_ = {"g": "smith", "path": "cheap"}
+    fast = [Config("gl", p, {"quality": p, **gl}) for p in PRESETS]
+    numpy_ = [Config("numpy", p, {"quality": p, **np_}) for p in ("draft", "standard")]
+    numpy_.append(Config("numpy", "fine", {"quality": "fine", **np_}, ("projector",)))
+    spps = (16, 64, 256, 1024) if quick else (4, 16, 64, 256, 1024, 4096)
+    mitsuba = [Config("mitsuba", f"spp{n}", {"spp": n, "seed": 1}) for n in spps]
+    ref_spp = 4096 if quick else 16384
+    reference = Config("mitsuba", f"reference-spp{ref_spp}", {"spp": ref_spp, "seed": 7})
+    return [*fast, *numpy_, *mitsuba], reference
+
+
+# --------------------------------------------------------------------- measuring (subprocess)
+
+
+def _build(engine: str, kwargs: dict[str, Any]) -> Any:
+    kw = dict(kwargs)
+    quality = kw.pop("quality", "standard")
+    return get_engine(engine, quality, **kw)
+
+
+def _timed(fn: Any, budget_s: float, most: int = 5) -> float:
+    """Median seconds of ``fn()`` over repeats until ``budget_s`` is spent (at least one)."""
+    times: list[float] = []
+    while not times or (sum(times) < budget_s and len(times) < most):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _mitsuba_render_only(engine: Any, scene: Scene, budget_s: float) -> float:
+    """Seconds of Mitsuba's render call alone on a scene loaded once (scene building, which a
+    user can amortise over many renders of one scene, left out: the comparison favours
+    Mitsuba). np.array forces Dr.Jit's lazy result."""
+    from sim.camera.mitsuba_engine import _mitsuba
+
+    mi, _ = _mitsuba(engine.variant)
+    loaded = mi.load_dict(engine.scene_dict(mi, scene))
+    run = lambda: np.array(mi.render(loaded, seed=engine.seed, spp=engine.spp))  # noqa: E731
+    run()
+    return _timed(run, budget_s)
+
+
+def measure(
+    cfgs: Sequence[Config], scenes: dict[str, Scene], timed: bool = True, budget_s: float = 0.3
+) -> list[tuple[str, str, float, float, np.ndarray]]:
+    """(scene, preset, seconds per render, seconds end to end, image) per config and scene.
+
+    Both times are medians after an untimed warm-up (shader compile, JIT, caches). For the fast
+    engines they are the same number: ``render()`` as a user calls it. For Mitsuba the first is
+    its render call on a loaded scene, the second ``render()`` with the scene building.
+    """
+    out = []
+    for cfg in cfgs:
+        engine = _build(cfg.engine, cfg.kwargs)
+        for name, scene in scenes.items():
+            if scene.emitter not in cfg.emitters:
+                continue
+            image = engine.render(scene)
+            t_total = t_render = math.nan
+            if timed:
+                slow = cfg.engine == "mitsuba"
+                t_total = _timed(partial(engine.render, scene), 0.0 if slow else budget_s)
+                t_render = _mitsuba_render_only(engine, scene, budget_s) if slow else t_total
+            out.append((name, cfg.preset, t_render, t_total, image))
+        close = getattr(engine, "close", None)
+        if callable(close):
+            close()
+    return out
+
+
+def success_scenes() -> dict[str, Scene]:
+    return {
+        f"projector-{mat}-{geo}-{s:g}px": bench_scene("projector", mat, geo, s)
+        for mat in ("metal", "dielectric")
+        for geo in GEOMETRIES
+        for s in (1.0, 5.0, 15.0)
+    }
+
+
+def success_rates(engine: str, quality: str | Quality, g: str) -> list[dict[str, Any]]:
+    """Study success rates of a few scenes at one quality (the number users act on)."""
+    eng = get_engine(engine, quality, g=g)
+    sensor = Sensor(8, ideal=True)
+    label = quality if isinstance(quality, str) else quality.name
+    rows = []
+    for name, scene in success_scenes().items():
+        golden = sensor.expose(eng.render(scene.with_(defects=Defects("none"))))
+        for d in ("crater", "crack", "colour"):
+            s = metric.success(
+                golden,
+                sensor.expose(eng.render(scene.with_(defects=Defects(d)))),
+                area_mm2=plate.defect_area_mm2(d, 0.6),
+                px_per_mm=scene.px_per_mm,
+            )
+            rows.append(
+                {
+                    "scene": name,
+                    "defect": d,
+                    "engine": engine,
+                    "preset": label,
+                    "success_rate": s.success_rate,
+                    "diff_pixels": s.diff_pixels,
+                }
+            )
+    return rows
+
+
+def _in_process(fn: Any, *args: Any) -> Any:
+    with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+        return pool.submit(fn, *args).result()
+
+
+# --------------------------------------------------------------------------------- the bench
+
+
+def _write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def run_tradeoff(
+    out: Path, quick: bool, engines: Sequence[str] = ("gl", "numpy", "mitsuba")
+) -> int:
+    out.mkdir(parents=True, exist_ok=True)
+    scenes = bench_scenes(quick)
+    cfgs, reference = configs(quick)
+    log = sys.stderr
+    print(f"tradeoff: reference {reference.preset} on {len(scenes)} scenes", file=log)
+    refs = {name: img for name, _, _, _, img in _in_process(measure, [reference], scenes, False)}
+    rows: list[dict[str, Any]] = []
+    for engine in engines:
+        mine = [c for c in cfgs if c.engine == engine]
+        print(f"tradeoff: {engine}: {[c.preset for c in mine]}", file=log)
+        for name, preset, t, t_total, img in _in_process(measure, mine, scenes):
+            mask = tradeoff.part_mask(scenes[name])
+            err = tradeoff.rel_rmse(img, refs[name], mask)
+            rows.append(
+                {
+                    "scene": name,
+                    "engine": engine,
+                    "preset": preset,
+                    "time_s": t,
+                    "total_s": t_total,
+                    "rel_rmse": err,
+                    "pixels": int(mask.sum()),
+                }
+            )
+            print(
+                f"  {name:34s} {engine:8s} {preset:10s} {t * 1e3:9.1f} ms  {100 * err:7.3f} %",
+                file=log,
+            )
+    _write_csv(out / "tradeoff.csv", rows)
+    tradeoff.plot(rows, out / "tradeoff.png", TARGET)
+
+    sp = tradeoff.speedups(rows, "gl", "mitsuba", TARGET)
+    if sp:
+        _write_csv(out / "speedup.csv", sp)
+    print(f"\nspeed-up of gl over mitsuba at {TARGET:.0%} rel RMSE (per scene):")
+    for r in sp:
+        print(
+            f"  {r['scene']:34s} gl {r['gl_s'] * 1e3:9.1f} ms  mitsuba {r['mitsuba_s'] * 1e3:9.1f} ms"
+            f"  x{r['speedup']:.1f}"
+        )
+    for em, goal in (("projector", 10), ("screen", 5)):
+        ratios = [r["speedup"] for r in sp if r["emitter"] == em]
+        if ratios:
+            print(
+                f"{em}: median x{statistics.median(ratios):.1f}, min x{min(ratios):.1f} "
+                f"(target >= {goal}x)"
+            )
+
+    print("\nsuccess rate against quality (projector scenes):", file=log)
+    succ: list[dict[str, Any]] = []
+    if "gl" in engines:
+        for p in PRESETS:
+            succ += _in_process(success_rates, "gl", p, "v-cavity")
+    converged = Quality("converged", supersample=8, prefilter=True, lobe_samples=256)
+    succ += _in_process(success_rates, "numpy", converged, "v-cavity")
+    _write_csv(out / "success_vs_quality.csv", succ)
+    from sim.study.tradeoff_report import markdown
+
+    (out / "tradeoff.md").write_text(markdown(rows, sp, succ, reference.preset, quick) + "\n")
+    print((out / "tradeoff.md").read_text())
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("bench", help="benchmarks that print tables (not tests)")
+    bench = parser.add_subparsers(dest="bench_command", metavar="BENCH", required=True)
+    p = bench.add_parser(
+        "tradeoff",
+        help="time against error of the camera engines",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--quick", action="store_true", help="4 scenes, fewer sample counts")
+    p.add_argument(
+        "--engines",
+        default="gl,numpy,mitsuba",
+        help="engines to measure against the Mitsuba reference (default all)",
+    )
+    p.set_defaults(func=lambda a: run_tradeoff(a.out, a.quick, tuple(a.engines.split(","))))

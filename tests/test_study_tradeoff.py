@@ -1,0 +1,62 @@
+"""The trade-off bench's error measure and speed-up rule (the bench itself is not a test)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.study import bench, tradeoff
+
+
+def test_rel_rmse_ignores_a_global_gain_and_masks_the_background() -> None:
+    rng = np.random.default_rng(0)
+    ref = rng.uniform(0.5, 1.5, (10, 12, 3))
+    mask = np.zeros((10, 12), bool)
+    mask[2:8, 2:10] = True
+    img = 0.5 * ref
+    img[~mask] = 99.0  # background garbage is not counted
+    assert tradeoff.rel_rmse(img, ref, mask) == pytest.approx(0.0, abs=1e-12)
+    noisy = ref * (1 + 0.01 * rng.standard_normal(ref.shape))
+    assert tradeoff.rel_rmse(noisy, ref, mask) == pytest.approx(0.01, rel=0.25)
+
+
+def test_part_mask_is_the_plate_without_its_edge_pixels() -> None:
+    scene = bench.bench_scene("projector", "metal", "bright", 1.0)
+    mask = tradeoff.part_mask(scene)
+    assert mask.shape == (14, 12)  # plate 12 mm at 1 px/mm, viewed at 30 deg (cos 30 = 0.87)
+    assert 0 < mask.sum() < mask.size
+    assert not mask[0].any() and not mask[-1].any()
+
+
+def test_time_at_target() -> None:
+    # Mitsuba-like: error halves when time quadruples.
+    pts = [(1.0, 0.04), (4.0, 0.02), (16.0, 0.01 * 1.0001), (64.0, 0.005)]
+    t = tradeoff.time_at(pts, 0.01, interpolate=True)
+    assert 16.0 < t < 64.0 and t == pytest.approx(16.0, rel=0.01)
+    assert tradeoff.time_at(pts[:2], 0.01, interpolate=True) == pytest.approx(16.0)  # extrapolated
+    assert tradeoff.time_at(pts, 0.01, interpolate=False) == 64.0  # cheapest measured <= 1 %
+    assert tradeoff.time_at(pts[:2], 0.01, interpolate=False) == math.inf
+
+
+def test_speedups_per_scene() -> None:
+    rows = [
+        {"scene": "projector-a", "engine": "gl", "time_s": 0.01, "rel_rmse": 0.005},
+        {"scene": "projector-a", "engine": "gl", "time_s": 0.002, "rel_rmse": 0.02},
+        {"scene": "projector-a", "engine": "mitsuba", "time_s": 1.0, "rel_rmse": 0.02},
+        {"scene": "projector-a", "engine": "mitsuba", "time_s": 4.0, "rel_rmse": 0.01},
+        {"scene": "screen-b", "engine": "gl", "time_s": 0.1, "rel_rmse": 0.03},
+        {"scene": "screen-b", "engine": "mitsuba", "time_s": 1.0, "rel_rmse": 0.01},
+    ]
+    sp = {r["scene"]: r for r in tradeoff.speedups(rows, "gl")}
+    assert sp["projector-a"]["speedup"] == pytest.approx(400.0)
+    assert sp["projector-a"]["emitter"] == "projector"
+    assert sp["screen-b"]["speedup"] == 0.0  # gl never reached 1 %
+
+
+def test_bench_scene_names_say_their_emitter() -> None:
+    for quick in (True, False):
+        for name, scene in bench.bench_scenes(quick).items():
+            assert scene.emitter in name
+    assert len(bench.bench_scenes(False)) == 16
