@@ -37,6 +37,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "sim.study.bench",
 )
 COMMAND_MODULES += ("sim.camera.cli_render",)
+COMMAND_MODULES += ("sim.robot.cli",)
 
 # ``cell twin NAME``: modules exposing ``add_arguments(parser)`` and ``run(args) -> int``.
 TWINS: dict[str, tuple[str, str]] = {}
