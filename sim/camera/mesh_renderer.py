@@ -21,6 +21,7 @@ Not thread-safe: use one renderer from one thread (the camera twin gives it its 
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
@@ -35,6 +36,23 @@ MAX_TILE_PX = 2048
 MAX_DEFECTS = 64
 SHADOW_MAP_PX = 2048
 _UNIT_IMAGE, _UNIT_SAT, _UNIT_SHADOW = 0, 1, 2
+
+
+def _release_context(platform: Any) -> None:
+    """Destroy our EGL context only. pyrender's ``EGLPlatform.delete_context`` also calls
+    eglTerminate on the display, which is shared by every EGL user of the process (the plate
+    engine, the planner's face-id renderer, another camera), so it would end their contexts."""
+    from OpenGL import EGL
+
+    display, ctx = platform._egl_display, platform._egl_context
+    if display is None:
+        return
+    with contextlib.suppress(Exception):
+        EGL.eglMakeCurrent(display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, EGL.EGL_NO_CONTEXT)
+        if ctx is not None:
+            EGL.eglDestroyContext(display, ctx)
+    platform._egl_context = None
+    platform._egl_display = None
 
 
 def clip_matrix(intr: Intrinsics, pose: np.ndarray, near_mm: float, far_mm: float) -> np.ndarray:
@@ -153,20 +171,35 @@ class MeshRenderer:
         if self._platform is None:
             return
         gl = self._gl
-        self._platform.make_current()
-        for t in self._targets.values():
-            gl.glDeleteFramebuffers(1, [t.fbo])
-            gl.glDeleteTextures([t.colour])
-            gl.glDeleteRenderbuffers(1, [t.depth])
-        gl.glDeleteTextures(list(self._textures.values()))
-        gl.glDeleteBuffers(1, [self._vbo])
-        gl.glDeleteVertexArrays(1, [self._vao])
-        self._cache.clear()
-        self._platform.delete_context()
+        with contextlib.suppress(Exception):  # a context someone else's eglTerminate killed
+            self._platform.make_current()
+            for t in self._targets.values():
+                gl.glDeleteFramebuffers(1, [t.fbo])
+                gl.glDeleteTextures([t.colour])
+                gl.glDeleteRenderbuffers(1, [t.depth])
+            gl.glDeleteTextures(list(self._textures.values()))
+            gl.glDeleteBuffers(1, [self._vbo])
+            gl.glDeleteVertexArrays(1, [self._vao])
+            self._cache.clear()
+        _release_context(self._platform)
+        self._forget()
+
+    def _forget(self) -> None:
+        """Drop every handle without GL calls (the context is gone)."""
         self._platform = None
         self._targets = {}
         self._textures = {}
         self._mesh_key = self._image_key = self._shadow_key = None
+
+    def _make_current(self) -> None:
+        """Make our context current; if it died (pyrender's ``delete_context`` elsewhere in the
+        process calls eglTerminate, which ends every context on the display), start afresh."""
+        self.open()
+        try:
+            self._platform.make_current()
+        except Exception:
+            self._forget()
+            self.open()
 
     def __enter__(self) -> MeshRenderer:
         self.open()
@@ -332,8 +365,7 @@ class MeshRenderer:
         self._shadow_key = key
 
     def _prepare(self, scene: MeshScene) -> None:
-        self.open()
-        self._platform.make_current()
+        self._make_current()
         if len(scene.part.defects) > MAX_DEFECTS:
             raise ValueError(
                 f"at most {MAX_DEFECTS} defects per part, got {len(scene.part.defects)}"
