@@ -37,7 +37,8 @@ class GlEngine:
     ``quality``: a preset name or :class:`Quality`. ``width_limit``: the widest framebuffer a
     batch may use [px]; ``max_pixels``: the most pixels one draw shades (bounds memory and the
     read-back). ``g``: the geometry term, V-cavity (the paper's) or Smith (Mitsuba's).
-    ``march_steps``: uniform steps of the height-field march on the parallax path.
+    ``march_step_mm``, ``march_steps``: step length and most steps of the height-field march on
+    the parallax path (the numpy reference's 0.004 mm and 400).
     ``full_path``: force the parallax path on (True) or off (False); None chooses per scene.
     Construction does no GL work; the context opens on the first render, ``close()`` frees it.
     """
@@ -48,18 +49,22 @@ class GlEngine:
         width_limit: int = 4096,
         max_pixels: int = 1 << 22,
         g: GeometryTerm = "v-cavity",
-        march_steps: int = 24,
+        march_steps: int = 400,
+        march_step_mm: float = 0.004,
         full_path: bool | None = None,
     ) -> None:
         if g not in ("v-cavity", "smith"):
             raise ValueError(f"geometry term must be 'v-cavity' or 'smith', got {g!r}")
-        if width_limit < 1 or max_pixels < 1 or march_steps < 1:
-            raise ValueError("width_limit, max_pixels and march_steps must be >= 1")
+        if width_limit < 1 or max_pixels < 1 or march_steps < 8 or not march_step_mm > 0:
+            raise ValueError(
+                "need width_limit, max_pixels >= 1, march_steps >= 8, march_step_mm > 0"
+            )
         self.quality = resolve(quality)
         self.width_limit = int(width_limit)
         self.max_pixels = int(max_pixels)
         self.g = g
         self.march_steps = int(march_steps)
+        self.march_step_mm = float(march_step_mm)
         self.full_path = full_path
         self._ctx = GlContext()
 
@@ -85,6 +90,7 @@ class GlEngine:
             "SS_N": q.supersample,
             "LOBE_N": q.lobe_samples,
             "MARCH_STEPS": self.march_steps,
+            "MARCH_STEP_MM": f"{self.march_step_mm!r}",
         }
         if q.prefilter:
             d["PREFILTER_ON"] = 1
@@ -103,10 +109,10 @@ class GlEngine:
     def render_batch(self, scenes: Sequence[Scene]) -> list[np.ndarray]:
         """Images of ``scenes`` in order; scenes of one image size share framebuffers and draws."""
         out: list[np.ndarray | None] = [None] * len(scenes)
-        groups: dict[tuple[int, int], list[int]] = defaultdict(list)
+        groups: dict[tuple[int, int, tuple[str, ...]], list[int]] = defaultdict(list)
         for i, s in enumerate(scenes):
-            groups[plate.image_size(s)].append(i)
-        for (w, h), idx in groups.items():
+            groups[(*plate.image_size(s), self._variant(s))].append(i)
+        for (w, h, variant), idx in groups.items():
             if w == 0 or h == 0:
                 for i in idx:
                     out[i] = np.zeros((h, w, 3), np.float32)
@@ -114,7 +120,7 @@ class GlEngine:
             per_draw = self._tiles_per_draw(w, h)
             for start in range(0, len(idx), per_draw):
                 chunk = idx[start : start + per_draw]
-                images = self._draw_tiles([scenes[i] for i in chunk], w, h)
+                images = self._draw_tiles([scenes[i] for i in chunk], w, h, variant)
                 for i, img in zip(chunk, images, strict=True):
                     out[i] = img
         return [img for img in out if img is not None]
@@ -128,15 +134,24 @@ class GlEngine:
         across = max(1, min(n, self.width_limit // w))
         return across, math.ceil(n / across)
 
-    def _draw_tiles(self, scenes: list[Scene], w: int, h: int) -> list[np.ndarray]:
+    def _variant(self, scene: Scene) -> tuple[str, ...]:
+        """Compile-time switches of the program a scene needs. Separate programs, not runtime
+        branches: llvmpipe pays for code it skips with masked SIMD execution."""
+        full = plate.needs_parallax(scene) if self.full_path is None else self.full_path
+        v = ("EMITTER_SCREEN",) if scene.emitter == "screen" else ()
+        return (*v, "FULL_PATH") if full and plate.has_relief(scene.defects) else v
+
+    def _draw_tiles(
+        self, scenes: list[Scene], w: int, h: int, variant: tuple[str, ...]
+    ) -> list[np.ndarray]:
         self._ctx.open()
-        packed = gp.pack(scenes, self.full_path)
+        packed = gp.pack(scenes)
         self._ctx.upload("u_params", packed.params)
         self._ctx.upload("u_pattern", packed.pattern)
         self._ctx.upload("u_sat", packed.sat)
         self._ctx.upload("u_positions", packed.positions)
         across, down = self._layout(len(scenes), w, h)
-        program = self._ctx.program(self._defines())
+        program = self._ctx.program({**self._defines(), **dict.fromkeys(variant, 1)})
         fb = self._ctx.draw(
             program,
             across * w,

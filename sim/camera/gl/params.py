@@ -3,15 +3,17 @@ distinct patterns as texture layers with their summed-area tables, explicit defe
 
 Layout of a tile's row (texel: x, y, z, w), mirrored in camera.frag's main():
   0 camera position [mm], focal length [px]     1 forward, principal point cx [px from left]
-  2 right, cy [px from top]                      3 up, irradiance x exposure
+  2 right, cy [px from top]                      3 up, exposure
   4 unit vector to the light, screen distance    5 material n, k, m, s
   6 albedo, defect albedo, defect kind, size     7 defect grid, plate side, rog, pattern layer
-  8 pattern cols, rows, emitter, full path       9 explicit centres count, their row, depth, width
- 10 crack taper, -, -, -
+  8 pattern cols, rows, emitter, half side [mm]  9 explicit centres count, their row, depth,
+ 10 crack width, light angle [rad], crack taper     irradiance
+ 11 the pattern's mean RGB (its summed-area table holds value - mean)
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -20,29 +22,44 @@ import numpy as np
 from sim.camera import plate
 from sim.camera.scene import Lighting, Scene
 
-N_TEXELS = 11
+N_TEXELS = 12
 KIND_CODES = {"none": 0, "crater": 1, "crack": 2, "colour": 3}
 EMITTER_CODES = {"projector": 0, "screen": 1}
 
 
-def pattern_shape(scene: Scene) -> tuple[int, int]:
-    """(cols, rows) of the projector's regions over the plate, as :func:`plate.plate_pattern`."""
-    n = max(1, math.ceil(scene.plate_mm / scene.lighting.rog_mm - 1e-9))
+def pattern_side_mm(scene: Scene) -> float:
+    """The side of the square the pattern covers: the plate (projector, as
+    :func:`sim.camera.plate.plate_pattern`) or the screen (:func:`numpy_engine.screen_side_mm`:
+    the plate plus the screen distance on each side)."""
+    if scene.emitter == "screen":
+        return scene.plate_mm + 2 * scene.light_distance_mm
+    return scene.plate_mm
+
+
+def pattern_shape(lighting: Lighting, side_mm: float) -> tuple[int, int]:
+    """(cols, rows) of the regions over the pattern's square."""
+    n = max(1, math.ceil(side_mm / lighting.rog_mm - 1e-9))
     return n, n
 
 
-def pattern_rgb(scene: Scene) -> np.ndarray:
-    lt = scene.lighting
-    cols, rows = pattern_shape(scene)
-    return plate.pattern_values(lt.kind, lt.levels, lt.colour, cols, rows)
+def pattern_rgb(lighting: Lighting, side_mm: float) -> np.ndarray:
+    cols, rows = pattern_shape(lighting, side_mm)
+    return plate.pattern_values(lighting.kind, lighting.levels, lighting.colour, cols, rows)
 
 
 def summed_area(values: np.ndarray) -> np.ndarray:
-    """(rows + 1, cols + 1, C) table: entry [j, i] sums regions row < j, col < i (float64)."""
+    """(rows + 1, cols + 1, C) table: entry [j, i] sums (value - mean) over regions row < j,
+    col < i, in float64 (centred, so that float32 keeps the small differences a box needs)."""
     rows, cols, c = values.shape
     out = np.zeros((rows + 1, cols + 1, c))
-    out[1:, 1:] = values.cumsum(axis=0).cumsum(axis=1)
+    out[1:, 1:] = (values - values.mean(axis=(0, 1))).cumsum(axis=0).cumsum(axis=1)
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _tables(lighting: Lighting, side_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    values = pattern_rgb(lighting, side_mm)
+    return values, summed_area(values), values.mean(axis=(0, 1))
 
 
 @dataclass
@@ -53,23 +70,22 @@ class Packed:
     positions: np.ndarray  # (ntiles, max centres, 4)
 
 
-def pack(scenes: list[Scene], full_path: bool | None = None) -> Packed:
-    """Parameters of every scene; ``full_path`` forces the parallax path on or off (tests),
-    ``None`` lets :func:`sim.camera.plate.needs_parallax` choose per scene."""
+def pack(scenes: list[Scene]) -> Packed:
+    """Parameters, pattern layers and explicit defect centres of ``scenes`` (one tile each)."""
     layers: dict[tuple[Lighting, float], int] = {}
-    tables: list[np.ndarray] = []
-    for s in scenes:
-        key = (s.lighting, s.plate_mm)
+    tables: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    keys = [(s.lighting, pattern_side_mm(s)) for s in scenes]
+    for key in keys:
         if key not in layers:
             layers[key] = len(tables)
-            tables.append(pattern_rgb(s))
-    rmax = max(t.shape[0] for t in tables)
-    cmax = max(t.shape[1] for t in tables)
+            tables.append(_tables(*key))
+    rmax = max(t[0].shape[0] for t in tables)
+    cmax = max(t[0].shape[1] for t in tables)
     pattern = np.zeros((len(tables), rmax, cmax, 4), np.float32)
     sat = np.zeros((len(tables), rmax + 1, cmax + 1, 4), np.float32)
-    for i, table in enumerate(tables):
-        pattern[i, : table.shape[0], : table.shape[1], :3] = table
-        sat[i, : table.shape[0] + 1, : table.shape[1] + 1, :3] = summed_area(table)
+    for i, (values, table, _) in enumerate(tables):
+        pattern[i, : values.shape[0], : values.shape[1], :3] = values
+        sat[i, : table.shape[0], : table.shape[1], :3] = table
 
     explicit = [s.defects.positions_mm for s in scenes if s.defects.positions_mm is not None]
     npos = max((len(p) for p in explicit), default=0)
@@ -79,8 +95,8 @@ def pack(scenes: list[Scene], full_path: bool | None = None) -> Packed:
         cam = plate.camera(s)
         m = s.material
         d = s.defects
-        cols, rows = pattern_shape(s)
-        full = plate.needs_parallax(s) if full_path is None else full_path
+        layer = layers[keys[t]]
+        cols, rows = pattern_shape(*keys[t])
         explicit_here = d.positions_mm is not None and d.kind != "none"
         centres = d.centres_mm(s.plate_mm) if explicit_here else np.zeros((0, 2))
         count = len(centres)
@@ -89,13 +105,14 @@ def pack(scenes: list[Scene], full_path: bool | None = None) -> Packed:
             [*cam.origin_mm, cam.focal_px],
             [*cam.forward, cam.width_px / 2],
             [*cam.right, cam.height_px / 2],
-            [*cam.up, s.irradiance * s.exposure],
+            [*cam.up, s.exposure],
             [*plate.light_direction(s), s.light_distance_mm],
             [m.n, m.k, m.m, m.s],
             [m.albedo, m.defect_albedo, KIND_CODES[d.kind], d.size_mm],
-            [d.grid, s.plate_mm, s.lighting.rog_mm, layers[(s.lighting, s.plate_mm)]],
-            [cols, rows, EMITTER_CODES[s.emitter], float(full)],
-            [count, t, plate.DEPTH_MM, plate.CRACK_WIDTH_MM],
-            [plate.CRACK_TAPER_MM, 0.0, 0.0, 0.0],
+            [d.grid, s.plate_mm, s.lighting.rog_mm, layer],
+            [cols, rows, EMITTER_CODES[s.emitter], keys[t][1] / 2],
+            [count, t, plate.DEPTH_MM, s.irradiance],
+            [plate.CRACK_WIDTH_MM, math.radians(s.light_deg), plate.CRACK_TAPER_MM, 0.0],
+            [*tables[layer][2], 0.0],
         ]
     return Packed(params, pattern, sat, positions)

@@ -23,19 +23,19 @@ layout(binding = 4) uniform sampler2D u_probe;  // N, L, V of pixel (i, j) at te
 #endif
 
 out vec4 frag;
+float u_irradiance;  // the tile's irradiance (a global set once in main)
 
 struct Cam {
     vec3 pos; float focal;   // focal length [px]
     vec3 fwd; float cx;      // principal point [px from the left edge]
     vec3 right; float cy;    // [px from the top edge]
-    vec3 up; float gain;     // irradiance x exposure
+    vec3 up; float exposure;
 };
 
 struct Light {
     vec3 dir;                // unit vector towards the emitter (the lighting direction)
     float distance;          // screen distance [mm]
-    int emitter;             // 0 projector, 1 screen
-    bool full;               // parallax path (ray-march the height field)
+    float angle;             // light_deg [rad]
 };
 
 struct Mat {
@@ -44,8 +44,10 @@ struct Mat {
 
 vec4 P(int t, int i) { return texelFetch(u_params, ivec2(i, t), 0); }
 
-// Low-discrepancy points: the Hammersley set, u1 = (i + 0.5) / N clamped below 1, u2 the base-2
-// radical inverse of i.
+// Low-discrepancy points: the Hammersley set, u1 = (i + 0.5) / N, u2 the base-2 radical
+// inverse of i; each sub-sample rotates them (Cranley-Patterson) by its own hashed offset, as
+// the numpy reference does with its seeded generator (the two agree in distribution, not in
+// the individual points).
 float radical_inverse(uint i)
 {
     i = (i << 16u) | (i >> 16u);
@@ -56,75 +58,100 @@ float radical_inverse(uint i)
     return float(i) * 2.3283064365386963e-10;
 }
 
-// An orthonormal frame around n (for lobe sampling).
-void frame(vec3 n, out vec3 t, out vec3 b)
+uint pcg(uint v)
 {
-    vec3 a = abs(n.z) < 0.999 ? vec3(0.0, 0.0, 1.0) : vec3(1.0, 0.0, 0.0);
-    t = normalize(cross(a, n));
-    b = cross(n, t);
+    uint state = v * 747796405u + 2891336453u;
+    uint word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
 }
 
-// Radiance the screen emits towards x along -w (w points from x to the screen); 0 off screen.
-vec3 screen_radiance(vec3 x, vec3 w, Light lt, Pattern pt)
+vec4 rotations(ivec2 px, int sub, int tile)
+{
+    uint h = pcg(uint(px.x) + pcg(uint(px.y) + pcg(uint(sub) + pcg(uint(tile)))));
+    uint h2 = pcg(h), h3 = pcg(h2), h4 = pcg(h3);
+    return vec4(float(h), float(h2), float(h3), float(h4)) * 2.3283064365386963e-10;
+}
+
+// A unit frame (t, b, n) around n (Duff et al. 2017).
+void frame(vec3 n, out vec3 t, out vec3 b)
+{
+    float sgn = n.z >= 0.0 ? 1.0 : -1.0;
+    float a = -1.0 / (sgn + n.z);
+    float c = n.x * n.y * a;
+    t = vec3(1.0 + sgn * n.x * n.x * a, sgn * c, -sgn * n.x);
+    b = vec3(c, sgn + n.y * n.y * a, -n.y);
+}
+
+// Radiance reaching x from direction w (unit, towards the screen): irradiance x value / pi on
+// the screen, 0 off it. With PREFILTER_ON the look-up is the pattern's mean over the sample's
+// share of the screen, a square of area t^2 / (cos_screen K pdf) (pdf: the direction's density,
+// K samples), as numpy_engine._screen_radiance.
+vec3 screen_radiance(vec3 x, vec3 w, float pdf, Light lt, Pattern pt)
 {
     float c = dot(w, lt.dir);
-    if (c <= 1e-6) return vec3(0.0);
+    if (c <= 1e-9) return vec3(0.0);
     vec3 centre = lt.distance * lt.dir;
     float t = dot(centre - x, lt.dir) / c;
     if (t <= 0.0) return vec3(0.0);
     vec3 q = x + t * w - centre;
-    // screen axes: ex in the plane of incidence, ey = +y; both perpendicular to lt.dir
-    vec3 ex = normalize(vec3(lt.dir.z, 0.0, -lt.dir.x));
+    vec3 ex = vec3(cos(lt.angle), 0.0, -sin(lt.angle));
     vec2 s = vec2(dot(q, ex), q.y);
-    if (max(abs(s.x), abs(s.y)) >= pt.half_w) return vec3(0.0);
-    return pattern_point(s, pt);
+    if (max(abs(s.x), abs(s.y)) > pt.half_w) return vec3(0.0);
+#ifdef PREFILTER_ON
+    float side = 2.0 * pt.half_w;
+    float area = pdf > 0.0 ? t * t / (max(c, 1e-9) * float(LOBE_N) * pdf) : side * side;
+    float width = min(sqrt(area), side);
+    return pattern_box(s, vec2(0.5 * width), pt) * (u_irradiance / PI);
+#else
+    return pattern_point(s, pt) * (u_irradiance / PI);
+#endif
 }
 
-// Screen emitter: specular part by importance sampling the Beckmann lobe (H ~ D(H) NH), diffuse
-// part by cosine-weighted directions, both from the same Hammersley points.
-vec3 shade_screen(vec3 x, vec3 N, vec3 V, Mat mt, float albedo, Light lt, Pattern pt)
+// Screen emitter: the specular lobe importance-sampled (microfacet normals h ~ D cos, weight
+// s F G VH / (NV NH)), the diffuse term cosine-sampled (weight (1 - s) albedo), LOBE_N each.
+vec3 shade_screen(vec3 x, vec3 N, vec3 V, Mat mt, float albedo, Light lt, Pattern pt, vec4 rot)
 {
     float nv = dot(N, V);
     if (nv <= 0.0) return vec3(0.0);
     vec3 T, B;
     frame(N, T, B);
     vec3 spec = vec3(0.0), diff = vec3(0.0);
-    float m2 = max(mt.m * mt.m, 1e-30);
+    float m2 = mt.m * mt.m;
     for (int i = 0; i < LOBE_N; ++i) {
-        float u1 = min((float(i) + 0.5) / float(LOBE_N), 1.0 - 1e-7);
-        float u2 = radical_inverse(uint(i));
-        float phi = 2.0 * PI * u2;
-        vec2 cs = vec2(cos(phi), sin(phi));
-        // Beckmann half-vector: tan^2 = -m^2 ln(1 - u1)
+        vec2 u0 = vec2((float(i) + 0.5) / float(LOBE_N), radical_inverse(uint(i)));
+        vec2 u = fract(u0 + rot.xy);
+        float u1 = min(u.x, 1.0 - 1.2e-7);  // u1 = 1 would give tan^2 = Inf
+        float phi = 2.0 * PI * u.y;
         float tan2 = -m2 * log(1.0 - u1);
         float ch = inversesqrt(1.0 + tan2);
-        float sh = sqrt(max(1.0 - ch * ch, 0.0));
-        vec3 H = normalize(ch * N + sh * (cs.x * T + cs.y * B));
+        float sh = sqrt(tan2) * ch;
+        vec3 H = sh * cos(phi) * T + sh * sin(phi) * B + ch * N;
         float vh = dot(V, H);
-        if (vh > 0.0) {
-            vec3 L = 2.0 * vh * H - V;
-            float nl = dot(N, L);
-            float nh = dot(N, H);
-            if (nl > 0.0 && nh > 0.0) {
-                float F = fresnel_conductor(vh, mt.n, mt.k);
+        vec3 L = 2.0 * vh * H - V;
+        float nl = dot(N, L);
+        if (nl > 0.0 && vh > 0.0) {
+            float F = fresnel_conductor(vh, mt.n, mt.k);
 #ifdef G_SMITH
-                float G = smith_g1_over_cos(nv, mt.m) * smith_g1_over_cos(nl, mt.m) * nv * nl;
+            float G = smith_g1_over_cos(nv, mt.m) * smith_g1_over_cos(nl, mt.m) * nv * nl;
 #else
-                float G = min(1.0, min(2.0 * nh * nv / vh, 2.0 * nh * nl / vh));
+            float G = min(1.0, min(2.0 * ch * nv / max(vh, COS_FLOOR), 2.0 * ch * nl / max(vh, COS_FLOOR)));
 #endif
-                // f NL / pdf(L) with pdf(L) = D NH / (4 VH): s F G VH / (NV NH)
-                spec += screen_radiance(x, L, lt, pt) * (mt.s * F * G * vh / (nv * nh));
-            }
+            float D = beckmann_d(ch, tan2, mt.m);
+            float pdf = D * ch / (4.0 * max(vh, COS_FLOOR));
+            float wgt = mt.s * F * G * vh / (max(nv, COS_FLOOR) * ch);
+            spec += wgt * screen_radiance(x, L, pdf, lt, pt);
         }
-        // cosine-weighted direction for the diffuse term: f NL / pdf = (1 - s) albedo
-        float r = sqrt(u1);
-        vec3 Ld = normalize(r * (cs.x * T + cs.y * B) + sqrt(max(1.0 - u1, 0.0)) * N);
-        diff += screen_radiance(x, Ld, lt, pt);
+        vec2 ud = fract(u0 + rot.zw);
+        float r = sqrt(ud.x);
+        float phd = 2.0 * PI * ud.y;
+        float cz = sqrt(max(1.0 - ud.x, 0.0));
+        vec3 Ld = r * cos(phd) * T + r * sin(phd) * B + cz * N;
+        diff += screen_radiance(x, Ld, cz / PI, lt, pt);
     }
     return (spec + (1.0 - mt.s) * albedo * diff) / float(LOBE_N);
 }
 
-vec3 shade_sample(vec2 uv, int t, Cam cam, Light lt, Mat mt, Defect df, Pattern pt, float plate)
+vec3 shade_sample(vec2 uv, vec4 rot, Cam cam, Light lt, Mat mt, Defect df, Pattern pt, float plate)
 {
     float u = uv.x - cam.cx;
     float v = cam.cy - uv.y;
@@ -140,21 +167,27 @@ vec3 shade_sample(vec2 uv, int t, Cam cam, Light lt, Mat mt, Defect df, Pattern 
     bool colour;
     vec3 hg = height_grad(p.xy, df, plate, colour);
     vec3 x = p;
-    if (lt.full && hg.x < 0.0) {
+#ifdef FULL_PATH
+    if (hg.x < 0.0) {
         x = march_height(p, d, df, plate);
         hg = height_grad(x.xy, df, plate, colour);
     }
+#endif
     vec3 N = normal_from_grad(hg.yz);
     vec3 V = -d;
     float albedo = colour ? mt.defect_albedo : mt.albedo;
 
-    if (lt.emitter == 1) return shade_screen(x, N, V, mt, albedo, lt, pt) * cam.gain;
+#ifdef EMITTER_SCREEN
+    return shade_screen(x, N, V, mt, albedo, lt, pt, rot) * cam.exposure;
+#else
 
     // projector: the pattern value where the light ray through x meets z = 0
     vec3 L = lt.dir;
-    if (lt.full && shadowed(x, L, df, plate)) return vec3(0.0);
+#ifdef FULL_PATH
+    if (shadowed(x, L, df, plate)) return vec3(0.0);
+#endif
     vec2 q = x.xy;
-    if (x.z < 0.0) q -= (x.z / max(L.z, 1e-4)) * L.xy;
+    if (x.z < 0.0) q -= (x.z / max(L.z, 1e-12)) * L.xy;
     vec3 E;
 #ifdef PREFILTER_ON
     // the sub-sample's footprint on the plane: the ray-plane hit's Jacobian times the half-size
@@ -168,7 +201,8 @@ vec3 shade_sample(vec2 uv, int t, Cam cam, Light lt, Mat mt, Defect df, Pattern 
 #else
     E = pattern_point(q, pt);
 #endif
-    return brdf_cos(N, L, V, mt.n, mt.k, mt.m, mt.s, albedo) * E * cam.gain;
+    return brdf_cos(N, L, V, mt.n, mt.k, mt.m, mt.s, albedo) * u_irradiance * E * cam.exposure;
+#endif
 }
 
 void main()
@@ -189,16 +223,22 @@ void main()
     vec3 V = texelFetch(u_probe, ivec2(k + 2, px.y), 0).xyz;
     c = vec3(brdf(N, L, V, mt.n, mt.k, mt.m, mt.s, mt.albedo));
 #else
-    vec4 p0 = P(t, 0), p1 = P(t, 1), p2 = P(t, 2), p3 = P(t, 3), p4 = P(t, 4);
+    vec4 p0 = P(t, 0), p1 = P(t, 1), p2 = P(t, 2), p3 = P(t, 3), p4 = P(t, 4), p10 = P(t, 10);
     Cam cam = Cam(p0.xyz, p0.w, p1.xyz, p1.w, p2.xyz, p2.w, p3.xyz, p3.w);
-    Light lt = Light(p4.xyz, p4.w, int(p8.z), p8.w > 0.5);
-    Defect df = Defect(int(p6.z), p6.w, p9.z, p9.w, P(t, 10).x, int(p7.x), int(p9.x), int(p9.y));
+    Light lt = Light(p4.xyz, p4.w, p10.y);
+    u_irradiance = p9.w;
+    Defect df = Defect(int(p6.z), p6.w, p9.z, p10.x, p10.z, int(p7.x), int(p9.x), int(p9.y));
     float plate = p7.y;
-    Pattern pt = Pattern(int(p7.w), int(p8.x), int(p8.y), p7.z, 0.5 * plate);
+    Pattern pt = Pattern(int(p7.w), int(p8.x), int(p8.y), p7.z, p8.w, P(t, 11).xyz);
     for (int b = 0; b < SS_N; ++b) {
         for (int a = 0; a < SS_N; ++a) {
             vec2 uv = vec2(px) + (vec2(float(a), float(b)) + 0.5) / float(SS_N);
-            c += shade_sample(uv, t, cam, lt, mt, df, pt, plate);
+#ifdef EMITTER_SCREEN
+            vec4 rot = rotations(px, b * SS_N + a, t);
+#else
+            vec4 rot = vec4(0.0);
+#endif
+            c += shade_sample(uv, rot, cam, lt, mt, df, pt, plate);
         }
     }
     c /= float(SS_N * SS_N);

@@ -91,6 +91,13 @@ float run_length(vec3 d, float vertical, Defect df)
     return min(side, down);
 }
 
+// Uniform steps of about MARCH_STEP_MM over a run (small against the crack's 0.1 mm width),
+// at least 8 and at most MARCH_STEPS, as sim.camera.plate's march.
+int march_steps(float run)
+{
+    return clamp(int(ceil(run / MARCH_STEP_MM)), 8, MARCH_STEPS);
+}
+
 // First hit of the ray o + t d (o on z = 0, d.z < 0) with the height field, by a uniform march
 // over the run length and a bisection of the bracketing step. Returns the hit point.
 vec3 march_height(vec3 o, vec3 d, Defect df, float plate)
@@ -99,8 +106,9 @@ vec3 march_height(vec3 o, vec3 d, Defect df, float plate)
     float tmax = run_length(d, df.depth, df);
     float t0 = 0.0;
     float t1 = tmax;
-    for (int i = 1; i <= MARCH_STEPS; ++i) {
-        float t = tmax * float(i) / float(MARCH_STEPS);
+    int steps = march_steps(tmax);
+    for (int i = 1; i <= steps; ++i) {
+        float t = tmax * float(i) / float(steps);
         vec3 q = o + t * d;
         if (q.z <= height_grad(q.xy, df, plate, dummy).x) { t1 = t; break; }
         t0 = t;
@@ -114,16 +122,21 @@ vec3 march_height(vec3 o, vec3 d, Defect df, float plate)
 }
 
 // Whether the relief blocks the collimated light (direction l) from surface point x (x.z < 0):
-// any march step along l, until back at z = 0, below the surface by more than 1e-6 mm.
+// any march step along l, until back at z = 0, below the surface. The reference starts 1e-7 mm
+// off the surface and allows 1e-6 mm; in float32 a point 6 mm off centre carries ~5e-7 mm of
+// rounding (times the slope in h), so here the point is put back on the surface, the start is
+// 1e-5 mm along l and the tolerance 1e-5 mm (0.01 um: geometrically the same test).
 bool shadowed(vec3 x, vec3 l, Defect df, float plate)
 {
     if (x.z >= -1e-9) return false;
     bool dummy;
+    x.z = height_grad(x.xy, df, plate, dummy).x;
     float tmax = run_length(l, -x.z, df);
-    vec3 o = x + 1e-7 * l;
-    for (int i = 1; i <= MARCH_STEPS; ++i) {
-        vec3 q = o + (tmax * float(i) / float(MARCH_STEPS)) * l;
-        if (q.z - height_grad(q.xy, df, plate, dummy).x < -1e-6) return true;
+    vec3 o = x + 1e-5 * l;
+    int steps = march_steps(tmax);
+    for (int i = 1; i <= steps; ++i) {
+        vec3 q = o + (tmax * float(i) / float(steps)) * l;
+        if (q.z - height_grad(q.xy, df, plate, dummy).x < -1e-5) return true;
     }
     return false;
 }

@@ -5,7 +5,7 @@
 // anisotropy surprises (llvmpipe ignores nearest-neighbour magnification when anisotropy > 1).
 
 layout(binding = 1) uniform sampler2DArray u_pattern;  // RGBA32F, (cols, rows) per layer
-layout(binding = 2) uniform sampler2DArray u_sat;     // RGBA32F, (cols + 1, rows + 1): sum of regions above-left
+layout(binding = 2) uniform sampler2DArray u_sat;     // RGBA32F, (cols + 1, rows + 1): sums above-left
 
 struct Pattern {
     int layer;
@@ -13,6 +13,7 @@ struct Pattern {
     int rows;
     float rog;
     float half_w;   // half the pattern's extent [mm] (the plate's half side)
+    vec3 mean;      // the layer's mean value (the summed-area table holds value - mean)
 };
 
 // Plate/screen coordinates [mm] to continuous region coordinates (col, row).
@@ -46,31 +47,34 @@ vec3 sat_at(vec2 c, Pattern pt)
     return mix(mix(s00, s10, f.x), mix(s01, s11, f.x), f.y);
 }
 
-// Mean of the pattern over the box centre +- half [mm], clipped to the pattern. Small boxes
-// (at most 3 x 3 regions) are summed region by region: the summed-area table's four-corner
-// difference cancels catastrophically in float32 there (the table reaches rows x cols).
+// Mean of the pattern over the box centre +- half [mm], clipped to the pattern (the edge regions
+// extend beyond it, as sim.camera.plate.PlatePattern). A box within one region's size on both
+// axes overlaps at most 2 x 2 regions and is summed from their overlaps directly (branch-free:
+// the common case from 2 px/mm up); larger boxes use the summed-area table, which holds sums of
+// (value - layer mean) so its four-corner difference loses little in float32.
 vec3 pattern_box(vec2 centre, vec2 half_mm, Pattern pt)
 {
     vec2 lim = vec2(float(pt.cols), float(pt.rows));
-    vec2 a = region_coords(centre - vec2(half_mm.x, -half_mm.y), pt);  // top-left
-    vec2 b = region_coords(centre + vec2(half_mm.x, -half_mm.y), pt);  // bottom-right
-    a = clamp(a, vec2(0.0), lim);
-    b = clamp(b, vec2(0.0), lim);
+    vec2 lo = region_coords(centre - vec2(half_mm.x, -half_mm.y), pt);  // top-left
+    vec2 hi = region_coords(centre + vec2(half_mm.x, -half_mm.y), pt);  // bottom-right
+    vec2 a = clamp(lo, vec2(0.0), lim);
+    vec2 b = clamp(hi, vec2(0.0), lim);
     vec2 ext = b - a;
-    if (ext.x <= 1e-6 || ext.y <= 1e-6) return pattern_point(centre, pt);
-    ivec2 ia = ivec2(floor(a));
-    ivec2 ib = min(ivec2(ceil(b)) - 1, ivec2(pt.cols - 1, pt.rows - 1));
-    if (ib.x - ia.x < 3 && ib.y - ia.y < 3) {
-        vec3 acc = vec3(0.0);
-        for (int j = ia.y; j <= ib.y; ++j) {
-            float wy = min(b.y, float(j + 1)) - max(a.y, float(j));
-            for (int i = ia.x; i <= ib.x; ++i) {
-                float wx = min(b.x, float(i + 1)) - max(a.x, float(i));
-                acc += max(wx, 0.0) * max(wy, 0.0) * region_value(ivec2(i, j), pt);
-            }
-        }
+    if (ext.x < 1e-4 || ext.y < 1e-4) {
+        vec2 mid = clamp(0.5 * (lo + hi), vec2(1e-4), lim - 1e-4);
+        return region_value(ivec2(floor(mid)), pt);
+    }
+    if (ext.x <= 1.0 && ext.y <= 1.0) {
+        ivec2 i0 = ivec2(floor(a));
+        vec2 split = min(vec2(i0) + 1.0, b);
+        vec2 w0 = split - a;
+        vec2 w1 = max(b - split, vec2(0.0));
+        vec3 acc = w0.x * w0.y * region_value(i0, pt)
+                 + w1.x * w0.y * region_value(i0 + ivec2(1, 0), pt)
+                 + w0.x * w1.y * region_value(i0 + ivec2(0, 1), pt)
+                 + w1.x * w1.y * region_value(i0 + ivec2(1, 1), pt);
         return acc / (ext.x * ext.y);
     }
     vec3 s = sat_at(b, pt) - sat_at(vec2(a.x, b.y), pt) - sat_at(vec2(b.x, a.y), pt) + sat_at(a, pt);
-    return max(s, vec3(0.0)) / (ext.x * ext.y);
+    return max(pt.mean + s / (ext.x * ext.y), vec3(0.0));
 }
