@@ -20,8 +20,8 @@ from numpy.typing import ArrayLike, NDArray
 # The study's single exposure, fixed a priori (never tuned toward success rates): a Lambertian
 # white (albedo 1) under the full irradiance 1 at normal incidence has radiance 1/pi, and the
 # camera is exposed so that it reaches 80% of full scale, as a camera set up for diffuse parts
-# would be. Specular highlights of the plates (up to ~80x brighter at m = 0.1) then saturate,
-# as the paper describes.
+# would be. Specular highlights of the plates (f cos 3.3 at 0 deg and 3.8 at 30 deg for the metal's mirror,
+# 10-12x the white) then saturate, as the paper describes.
 STUDY_EXPOSURE = 0.8 * math.pi
 
 
