@@ -1,13 +1,13 @@
+from fakes import make, scans
+
 from cell.operator_port import operator_server
 from cell.packml import State
 from cell.protocols.jsonlines import request
 from cell.status import AlarmCode
 
-from test_controller import make, scans
-
 
 async def test_commands_status_and_acknowledge_over_the_port():
-    plc, ctl = make()
+    _, ctl = make()
     server = operator_server(ctl)
     await server.start()
     try:

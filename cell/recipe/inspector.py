@@ -1,0 +1,146 @@
+"""The controller's inspector for recipes: plans compiled and dry-run once, each part run by the
+engine, every cycle written to the results store.
+
+A recipe whose dry run finds a problem is refused when the inspector is built (before anything
+moves); a part asking for it, or for an unknown id, is INCOMPLETE with the reason.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from dataclasses import dataclass
+
+from cell.inspection import Outcome, PartInfo, RecipeBook
+from cell.recipe import golden as golden_mod
+from cell.recipe.engine import CycleRecord, RecipeEngine, overlays
+from cell.recipe.plan import Limits, Plan, PoseFor, Reach, compile_plan, dry_run
+from cell.results.store import ResultStore
+from cell.status import Verdict
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class _Ready:
+    plan: Plan
+    golden: golden_mod.GoldenSet | None
+    problems: list[str]
+
+
+class RecipeInspector:
+    def __init__(
+        self,
+        engine: RecipeEngine,
+        recipes: RecipeBook,
+        pose_for: PoseFor,
+        limits: Limits,
+        projector_px_per_mm: float,
+        store: ResultStore | None = None,
+        reach: Reach | None = None,
+        save_images: bool = True,
+    ) -> None:
+        self.engine = engine
+        self.recipes = recipes
+        self.store = store
+        self.save_images = save_images
+        self._ready: dict[int, _Ready] = {}
+        self.last_record: CycleRecord | None = None
+        for rid in recipes.ids():
+            recipe = recipes.get(rid)
+            assert recipe is not None
+            plan = compile_plan(recipe, pose_for, projector_px_per_mm)
+            golden = golden_mod.load(recipe)
+            problems = dry_run(plan, limits, reach, golden)
+            if problems:
+                log.warning("recipe %s refused: %s", recipe.name, "; ".join(problems))
+            self._ready[rid] = _Ready(plan, golden, problems)
+
+    def problems(self) -> dict[int, list[str]]:
+        return {rid: r.problems for rid, r in self._ready.items() if r.problems}
+
+    async def inspect(self, part: PartInfo) -> Outcome:
+        ready = self._ready.get(part.recipe_id)
+        if ready is None:
+            return Outcome(Verdict.INCOMPLETE, f"unknown recipe id {part.recipe_id}")
+        if ready.problems:
+            return Outcome(
+                Verdict.INCOMPLETE, f"recipe refused by its dry run: {'; '.join(ready.problems)}"
+            )
+        recipe = ready.plan.recipe
+        pid = None
+        if self.store is not None:
+            pid = self.store.begin_part(
+                part.serial,
+                recipe.id,
+                recipe.name,
+                recipe.version,
+                ready.golden.version if ready.golden else None,
+            )
+        try:
+            record = await self.engine.run(ready.plan, ready.golden, part)
+        except asyncio.CancelledError:
+            if self.store is not None and pid is not None:
+                self.store.finish_part(pid, "INCOMPLETE", "interrupted", 0.0)
+            raise
+        except Exception as exc:
+            if self.store is not None and pid is not None:
+                self.store.finish_part(pid, "INCOMPLETE", f"engine failed: {exc}", 0.0)
+            raise
+        self.last_record = record
+        if self.store is not None and pid is not None:
+            await asyncio.to_thread(self._store, pid, record)
+        details = dict(record.outcome.details)
+        details["timings"] = record.timings
+        details["defect_list"] = [d for d in record.defects if d["merged_into"] is None]
+        return Outcome(record.outcome.verdict, record.outcome.reason, details)
+
+    def _store(self, pid: int, record: CycleRecord) -> None:
+        assert self.store is not None
+        pics = overlays(record) if self.save_images else {}
+        ids: dict[int, int] = {}
+        for rec in record.captures:
+            image_path = overlay_path = None
+            if self.save_images and rec.frame is not None:
+                image_path = self.store.save_image(pid, f"capture-{rec.index:02d}", rec.frame.image)
+                if rec.index in pics and rec.result is not None and rec.result.blobs:
+                    overlay_path = self.store.save_image(
+                        pid, f"capture-{rec.index:02d}-overlay", pics[rec.index]
+                    )
+            r = rec.result
+            cap = record.plan.recipe.captures[rec.index]
+            ids[rec.index] = self.store.add_capture(
+                pid,
+                rec.index,
+                yaw_deg=cap.yaw_deg,
+                pitch_deg=cap.pitch_deg,
+                image_path=image_path,
+                overlay_path=overlay_path,
+                dx_px=r.registration.dx_px if r else None,
+                dy_px=r.registration.dy_px if r else None,
+                quality=r.registration.quality if r else None,
+                outcome=(
+                    "error"
+                    if rec.error or r is None
+                    else "unalignable"
+                    if r.unalignable
+                    else "defect"
+                    if r.blobs
+                    else "clean"
+                ),
+                reason=rec.error or (r.reason if r else "not compared"),
+                timings=rec.timings,
+            )
+        db_ids: list[int] = []  # the engine's merged_into indexes its list; the store uses row ids
+        for d in record.defects:
+            row = dict(d)
+            if d["merged_into"] is not None:
+                row["merged_into"] = db_ids[d["merged_into"]]
+            db_ids += self.store.add_defects(pid, ids.get(d["capture"]), [row])
+        self.store.finish_part(
+            pid,
+            record.outcome.verdict.value,
+            record.outcome.reason,
+            record.timings.get("cycle_s", 0.0),
+            record.timings,
+        )
