@@ -115,9 +115,9 @@ def grey_grid(
     kind: str, n: int, cols: int, rows: int, lo_nm: float = 380.0, hi_nm: float = 780.0
 ) -> np.ndarray:
     """The monochrome variant: each region's rank in Delta^L as a grey level in 0..1."""
+    if kind == "reference":  # one element (eq 30): any n is fine
+        return np.ones((rows, cols))
     g = grid(kind, n, cols, rows, lo_nm, hi_nm)
-    if kind == "reference":
-        return np.ones_like(g)
     span = hi_nm - lo_nm
     return (g - lo_nm) / span if span > 0 else np.ones_like(g)
 
@@ -177,8 +177,7 @@ def rgb_grid(
     kind: str, n: int, cols: int, rows: int, lo_nm: float = 380.0, hi_nm: float = 780.0
 ) -> np.ndarray:
     """Linear RGB (rows, cols, 3) a colour screen shows; ``reference`` is white."""
-    if kind == "reference":
-        _check_range(n, lo_nm, hi_nm)
+    if kind == "reference":  # one element (eq 30): any n is fine
         return np.ones((rows, cols, 3))
     return wavelength_to_rgb(grid(kind, n, cols, rows, lo_nm, hi_nm))
 

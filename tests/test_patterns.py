@@ -74,3 +74,13 @@ def test_render_pattern_cells_and_grey_variant():
     assert img.shape == (2, 10) and img.dtype == np.uint8
     assert np.all(img[:, 0:3] == img[0, 0]) and img[0, 0] != img[0, 3]
     assert img[0, 0] == 0  # rank 0 of Delta^L is black
+
+
+def test_reference_renders_with_its_single_level():
+    """Regression: study_levels('reference') is 1 and render_pattern refused it."""
+    n = patterns.study_levels("reference", 0.1)
+    for colour in (True, False):
+        img = patterns.render_pattern(
+            "reference", n, cell_px=4, width_px=8, height_px=4, colour=colour
+        )
+        assert (img == 255).all()

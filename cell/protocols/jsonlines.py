@@ -103,7 +103,9 @@ class ControlServer:
 async def request(address: str, cmd: str, timeout_s: float = 5.0, **args: Any) -> dict[str, Any]:
     """Send one control request to a twin (``address`` is ``host:port``) and return its answer."""
     host, port = address.rsplit(":", 1)
-    reader, writer = await asyncio.wait_for(asyncio.open_connection(host, int(port)), timeout_s)
+    reader, writer = await asyncio.wait_for(
+        asyncio.open_connection(host, int(port), limit=MAX_LINE), timeout_s
+    )
     try:
         writer.write(json.dumps({"cmd": cmd, **args}).encode() + b"\n")
         await writer.drain()
