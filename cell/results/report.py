@@ -1,0 +1,225 @@
+"""The shift report: verdicts against the line's ground truth, as HTML with PNG figures.
+
+Inputs are plain rows, so the report can be rebuilt from a results store and a PLC twin's log:
+one :class:`ShiftPart` per part with its seeded truth, the cell's verdict, the bin the line
+sent it to and the defects the cell reported (positions on the part in mm where known).
+
+Figures: confusion matrix (truth good/defective x verdict OK/NOK/INCOMPLETE), detection rate by
+defect kind and by size, false-reject rate, cycle-time distribution.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+VERDICTS = ("OK", "NOK", "INCOMPLETE")
+
+
+@dataclass(frozen=True)
+class SeededDefect:
+    kind: str
+    size_mm: float
+    point_mm: tuple[float, float, float]
+    covered: bool = True
+
+
+@dataclass
+class ShiftPart:
+    serial: int
+    seeded: list[SeededDefect]
+    verdict: str  # OK, NOK, INCOMPLETE, or "none" when the cell gave no result
+    reason: str = ""
+    bin: str | None = None
+    cycle_s: float | None = None
+    reported_mm: list[tuple[float, float, float]] = field(default_factory=list)
+    overlay: str | None = None  # path of an overlay picture, relative to the report
+
+    @property
+    def good(self) -> bool:
+        return not self.seeded
+
+
+@dataclass(frozen=True)
+class ShiftSummary:
+    parts: int
+    ok: int
+    nok: int
+    incomplete: int
+    detection_rate: float | None  # seeded defects in the covered area that were found
+    part_detection_rate: float | None  # defective parts not passed as OK
+    false_reject_rate: float | None  # good parts not passed as OK
+    escapes: int  # defective parts passed as OK
+    mean_cycle_s: float | None
+    by_kind: dict[str, tuple[int, int]]  # kind -> (found, seeded)
+    by_size: dict[str, tuple[int, int]]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "parts": self.parts,
+            "ok": self.ok,
+            "nok": self.nok,
+            "incomplete": self.incomplete,
+            "detection_rate": self.detection_rate,
+            "part_detection_rate": self.part_detection_rate,
+            "false_reject_rate": self.false_reject_rate,
+            "escapes": self.escapes,
+            "mean_cycle_s": self.mean_cycle_s,
+            "by_kind": {k: {"found": f, "seeded": n} for k, (f, n) in self.by_kind.items()},
+            "by_size": {k: {"found": f, "seeded": n} for k, (f, n) in self.by_size.items()},
+        }
+
+
+def _found(defect: SeededDefect, part: ShiftPart, match_mm: float) -> bool:
+    """A seeded defect counts as found when the cell reported one within ``match_mm`` of it;
+    where the cell could not place its findings on the part, a NOK part counts as found."""
+    if part.verdict != "NOK":
+        return False
+    if not part.reported_mm:
+        return True
+    return any(math.dist(defect.point_mm, p) <= match_mm for p in part.reported_mm)
+
+
+def _size_bin(size_mm: float) -> str:
+    lo = math.floor(size_mm / 0.2) * 0.2
+    return f"{lo:.1f}-{lo + 0.2:.1f} mm"
+
+
+def summarise(parts: list[ShiftPart], match_mm: float = 1.5) -> ShiftSummary:
+    counts = Counter(p.verdict for p in parts)
+    seeded = found = 0
+    by_kind: dict[str, list[int]] = {}
+    by_size: dict[str, list[int]] = {}
+    for p in parts:
+        for d in p.seeded:
+            if not d.covered:
+                continue
+            hit = _found(d, p, match_mm)
+            seeded += 1
+            found += hit
+            for table, key in ((by_kind, d.kind), (by_size, _size_bin(d.size_mm))):
+                row = table.setdefault(key, [0, 0])
+                row[0] += hit
+                row[1] += 1
+    good = [p for p in parts if p.good]
+    bad = [p for p in parts if not p.good]
+    cycles = [p.cycle_s for p in parts if p.cycle_s is not None]
+    return ShiftSummary(
+        parts=len(parts),
+        ok=counts["OK"],
+        nok=counts["NOK"],
+        incomplete=counts["INCOMPLETE"],
+        detection_rate=found / seeded if seeded else None,
+        part_detection_rate=(sum(p.verdict != "OK" for p in bad) / len(bad)) if bad else None,
+        false_reject_rate=(sum(p.verdict != "OK" for p in good) / len(good)) if good else None,
+        escapes=sum(p.verdict == "OK" for p in bad),
+        mean_cycle_s=sum(cycles) / len(cycles) if cycles else None,
+        by_kind={k: (v[0], v[1]) for k, v in sorted(by_kind.items())},
+        by_size={k: (v[0], v[1]) for k, v in sorted(by_size.items())},
+    )
+
+
+def _figures(parts: list[ShiftPart], s: ShiftSummary, out: Path) -> list[str]:
+    names = []
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    # confusion matrix
+    rows = ("good", "defective")
+    mat = [
+        [sum(1 for p in parts if (p.good == (r == "good")) and p.verdict == v) for v in VERDICTS]
+        for r in rows
+    ]
+    ax = axes[0]
+    ax.imshow(mat, cmap="Blues")
+    ax.set_xticks(range(3), VERDICTS)
+    ax.set_yticks(range(2), rows)
+    for i in range(2):
+        for j in range(3):
+            ax.text(j, i, str(mat[i][j]), ha="center", va="center", fontsize=14)
+    ax.set_title("truth x verdict")
+    # detection by kind and size
+    ax = axes[1]
+    labels = [*s.by_kind, *s.by_size]
+    rates = [f / n if n else 0 for f, n in [*s.by_kind.values(), *s.by_size.values()]]
+    ax.bar(
+        range(len(labels)),
+        rates,
+        color=["tab:orange"] * len(s.by_kind) + ["tab:green"] * len(s.by_size),
+    )
+    ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right")
+    ax.set_ylim(0, 1.05)
+    ax.set_title("detection rate by kind (orange) and size (green)")
+    # cycle times
+    ax = axes[2]
+    cycles = [p.cycle_s for p in parts if p.cycle_s is not None]
+    if cycles:
+        ax.hist(cycles, bins=min(30, max(5, len(cycles) // 3)), color="tab:gray")
+    ax.set_xlabel("cycle time [s]")
+    ax.set_title("cycle-time distribution")
+    fig.tight_layout()
+    fig.savefig(out / "shift.png", dpi=110)
+    plt.close(fig)
+    names.append("shift.png")
+    return names
+
+
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None else f"{100 * x:.1f}%"
+
+
+def write_report(parts: list[ShiftPart], out: Path, meta: dict[str, Any]) -> Path:
+    """Write DIR/report.html, DIR/shift.png and DIR/summary.json; returns the HTML path."""
+    out.mkdir(parents=True, exist_ok=True)
+    s = summarise(parts)
+    figures = _figures(parts, s, out)
+    (out / "summary.json").write_text(json.dumps({**s.to_dict(), "meta": meta}, indent=2))
+    e = html.escape
+    rows = "\n".join(
+        f"<tr class='{e(p.verdict)}'><td>{p.serial}</td><td>"
+        + (e(", ".join(f"{d.kind} {d.size_mm:.2f} mm" for d in p.seeded)) or "good")
+        + f"</td><td>{e(p.verdict)}</td><td>{e(p.bin or '-')}</td>"
+        f"<td>{'' if p.cycle_s is None else f'{p.cycle_s:.2f}'}</td><td>{e(p.reason)}</td>"
+        + (f"<td><a href='{e(p.overlay)}'>overlay</a></td>" if p.overlay else "<td></td>")
+        + "</tr>"
+        for p in parts
+    )
+    kinds = "".join(
+        f"<tr><td>{e(k)}</td><td>{f}/{n}</td><td>{_pct(f / n if n else None)}</td></tr>"
+        for k, (f, n) in {**s.by_kind, **s.by_size}.items()
+    )
+    meta_rows = "".join(
+        f"<tr><td>{e(str(k))}</td><td>{e(str(v))}</td></tr>" for k, v in meta.items()
+    )
+    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>Shift report</title>
+<style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:3px 8px}} tr.NOK td{{background:#fde}}
+tr.INCOMPLETE td{{background:#ffd}} .big td{{font-size:1.2em}}</style></head><body>
+<h1>Shift report</h1>
+<table>{meta_rows}</table>
+<h2>Summary</h2>
+<table class="big">
+<tr><td>parts</td><td>{s.parts}</td></tr>
+<tr><td>OK / NOK / INCOMPLETE</td><td>{s.ok} / {s.nok} / {s.incomplete}</td></tr>
+<tr><td>seeded defects detected (covered area)</td><td>{_pct(s.detection_rate)}</td></tr>
+<tr><td>defective parts rejected</td><td>{_pct(s.part_detection_rate)}</td></tr>
+<tr><td>escapes (defective part passed OK)</td><td>{s.escapes}</td></tr>
+<tr><td>false-reject rate (good parts rejected)</td><td>{_pct(s.false_reject_rate)}</td></tr>
+<tr><td>mean cycle time</td><td>{"n/a" if s.mean_cycle_s is None else f"{s.mean_cycle_s:.2f} s"}</td></tr>
+</table>
+{"".join(f'<p><img src="{e(f)}" style="max-width:100%"></p>' for f in figures)}
+<h2>Detection by kind and size</h2><table><tr><th>group</th><th>found/seeded</th><th>rate</th></tr>{kinds}</table>
+<h2>Parts</h2>
+<table><tr><th>serial</th><th>seeded</th><th>verdict</th><th>bin</th><th>cycle [s]</th><th>reason</th><th></th></tr>
+{rows}</table></body></html>"""
+    path = out / "report.html"
+    path.write_text(page)
+    return path
