@@ -189,11 +189,16 @@ class MeshPart:
         d = tuple(float(x) for x in direction)
         return MeshDefect(kind, (c[0], c[1], c[2]), int(face[0]), size_mm, (d[0], d[1], d[2]))
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self, arrays: bool = True) -> dict[str, Any]:
+        """JSON-ready; ``arrays=False`` puts the mesh's hash in place of its arrays."""
+        geometry = (
+            {"vertices_mm": _encode(self.vertices_mm), "faces": _encode(self.faces)}
+            if arrays
+            else {"mesh_hash": self.mesh_hash()}
+        )
         return {
             "name": self.name,
-            "vertices_mm": _encode(self.vertices_mm),
-            "faces": _encode(self.faces),
+            **geometry,
             "material": self.material.__dict__,
             "defects": [d.__dict__ for d in self.defects],
             "smooth": self.smooth,
@@ -335,6 +340,7 @@ class Projector:
     cx_px: float | None = None
     cy_px: float | None = None
     sequence: int = 0
+    image_key: str | None = None
 
     def __post_init__(self) -> None:
         pose = _readonly(self.pose)
@@ -359,7 +365,16 @@ class Projector:
         return Intrinsics(w, h, self.throw * w, cx, cy)
 
     def image_hash(self) -> str:
-        return hashlib.sha256(self.image.tobytes()).hexdigest()[:16]
+        """The image's identity: ``image_key`` when the caller knows it (e.g. the screen's
+        display sequence and CRC), else a hash of the pixels, computed once (a 1080p float
+        image takes tens of milliseconds to hash)."""
+        if self.image_key is not None:
+            return self.image_key
+        cached = self.__dict__.get("_image_hash")
+        if cached is None:
+            cached = hashlib.sha256(self.image.tobytes()).hexdigest()[:16]
+            object.__setattr__(self, "_image_hash", cached)
+        return cached
 
 
 def uniform_image(width_px: int = 64, height_px: int = 64, value: float = 1.0) -> np.ndarray:
@@ -395,20 +410,22 @@ class MeshScene:
     def with_(self, **changes: Any) -> MeshScene:
         return replace(self, **changes)
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self, arrays: bool = True) -> dict[str, Any]:
+        """JSON-ready; ``arrays=False`` puts hashes in place of the mesh and the image."""
         p = self.projector
         return {
-            "part": self.part.to_dict(),
+            "part": self.part.to_dict(arrays),
             "intrinsics": self.intrinsics.__dict__,
             "camera_pose": self.camera_pose.tolist(),
             "projector": {
                 "pose": p.pose.tolist(),
-                "image": _encode(p.image),
+                "image": _encode(p.image) if arrays else p.image_hash(),
                 "throw": p.throw,
                 "brightness": p.brightness,
                 "cx_px": p.cx_px,
                 "cy_px": p.cy_px,
                 "sequence": p.sequence,
+                "image_key": p.image_key,
             },
             "irradiance": self.irradiance,
             "exposure": self.exposure,
@@ -442,8 +459,12 @@ class MeshScene:
         return MeshScene.from_dict(json.loads(text))
 
     def scene_hash(self) -> str:
-        """A short hash of everything that decides the image (for a frame's metadata)."""
-        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+        """A short hash of everything that decides the image (for a frame's metadata); the
+        mesh and the projector image enter through their own hashes, so it stays cheap."""
+        d = self.to_dict(arrays=False)
+        d["projector"].pop("image_key", None)
+        text = json.dumps(d, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 # ------------------------------------------------------------------- defect profiles (numpy)

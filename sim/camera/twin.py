@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import hashlib
 import math
 import time
 from collections.abc import Awaitable, Callable, Mapping
@@ -76,17 +77,19 @@ class ProjectorView:
     image: np.ndarray
     brightness: float = 1.0
     sequence: int = 0
+    key: str | None = None  # the image's identity if the source knows it (saves hashing it)
 
 
 def view_from_framebuffer(
-    framebuffer: np.ndarray, brightness_pct: float, sequence: int = 0
+    framebuffer: np.ndarray, brightness_pct: float, sequence: int = 0, key: str | None = None
 ) -> ProjectorView:
     """The screen twin's framebuffer (uint8, linear code values; sim/screen/firmware.py emits
-    ``framebuffer / 255 x brightness``) as a projector view."""
+    ``framebuffer / 255 x brightness``) as a projector view. ``key`` names the content if the
+    caller knows it (the screen's display sequence, the image CRC)."""
     fb = np.asarray(framebuffer)
     if fb.ndim == 2:
         fb = np.repeat(fb[..., None], 3, axis=-1)
-    return ProjectorView(fb.astype(np.float32) / 255.0, brightness_pct / 100.0, sequence)
+    return ProjectorView(fb.astype(np.float32) / 255.0, brightness_pct / 100.0, sequence, key)
 
 
 PoseSource = Callable[[], Awaitable[np.ndarray]]
@@ -191,6 +194,7 @@ class SimCamera(DeviceBase):
         self._lock = asyncio.Lock()
         self._sequence = 0
         self._last: Frame | None = None
+        self._key_of: tuple[ProjectorView, str] | None = None
         self._connected = False
 
     # ------------------------------------------------------------------------------ lifecycle
@@ -285,12 +289,25 @@ class SimCamera(DeviceBase):
                 r.width_px, r.height_px, intr.focal_px, intr.cx_px - r.x_px, intr.cy_px - r.y_px
             )
         projector = Projector(
-            proj_pose, view.image, self.projector_throw, view.brightness, sequence=view.sequence
+            proj_pose,
+            view.image,
+            self.projector_throw,
+            view.brightness,
+            sequence=view.sequence,
+            image_key=view.key or self._view_key(view),
         )
         exposure = STUDY_EXPOSURE * s.exposure_us / REFERENCE_EXPOSURE_US
         return MeshScene(
             self.part, intr, cam, projector, self.irradiance, exposure, self.reference_mm
         )
+
+    def _view_key(self, view: ProjectorView) -> str:
+        """The hash of a view's image, computed once per view object the source hands out."""
+        if self._key_of is not None and self._key_of[0] is view:
+            return self._key_of[1]
+        key = hashlib.sha256(np.ascontiguousarray(view.image).tobytes()).hexdigest()[:16]
+        self._key_of = (view, key)
+        return key
 
     # -------------------------------------------------------------------------------- capture
 
