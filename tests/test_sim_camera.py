@@ -20,7 +20,7 @@ from cell.hal import (
     SettingRefused,
 )
 from sim.camera.mesh_scene import Intrinsics, look_at, plate_defect, plate_part
-from sim.camera.twin import ProjectorView, SimCamera, view_from_framebuffer
+from sim.camera.twin import ProjectorView, SimCamera, tcp_in_part_mm, view_from_framebuffer
 from sim.control import ControlServer, request
 
 SIZE = 40
@@ -282,3 +282,12 @@ async def test_gl_engine_twin_matches_the_numpy_twin():
             images.append((await camera.capture()).image.astype(int))
     diff = np.abs(images[0] - images[1])
     assert diff.max() <= 2 and (diff > 0).mean() < 0.02
+
+
+def test_tcp_pose_in_the_part_frame():
+    # TCP 0.3 m above a part at (0, -0.45, 0.06) m, looking straight down (180 deg about x)
+    pose = tcp_in_part_mm((0.0, -0.45, 0.36, math.pi, 0.0, 0.0), (0.0, -0.45, 0.06))
+    np.testing.assert_allclose(pose[:3, 3], (0.0, 0.0, 300.0), atol=1e-9)
+    np.testing.assert_allclose(pose[:3, 2], (0.0, 0.0, -1.0), atol=1e-9)  # optical axis down
+    yawed = tcp_in_part_mm((0.1, -0.45, 0.36, math.pi, 0.0, 0.0), (0.0, -0.45, 0.06), math.pi / 2)
+    np.testing.assert_allclose(yawed[:3, 3], (0.0, -100.0, 300.0), atol=1e-9)

@@ -25,7 +25,7 @@ import contextlib
 import hashlib
 import math
 import time
-from collections.abc import Awaitable, Callable, Mapping
+from collections.abc import Awaitable, Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from typing import Any, Protocol
@@ -90,6 +90,27 @@ def view_from_framebuffer(
     if fb.ndim == 2:
         fb = np.repeat(fb[..., None], 3, axis=-1)
     return ProjectorView(fb.astype(np.float32) / 255.0, brightness_pct / 100.0, sequence, key)
+
+
+def tcp_in_part_mm(
+    tcp_pose_base: Sequence[float],
+    part_centre_base_m: Sequence[float],
+    part_yaw_rad: float = 0.0,
+) -> np.ndarray:
+    """The camera pose for a pose source: the robot's TCP pose (UR form: metres and a rotation
+    vector, base frame; the TCP is the camera's optical centre with OpenCV axes) as a 4x4 in
+    the part frame in millimetres. The part frame is the base frame turned by ``part_yaw_rad``
+    about z and moved to ``part_centre_base_m`` (sim/robot/layout.py)."""
+    from scipy.spatial.transform import Rotation
+
+    tcp = np.eye(4)
+    tcp[:3, :3] = Rotation.from_rotvec(np.asarray(tcp_pose_base[3:6], dtype=float)).as_matrix()
+    tcp[:3, 3] = np.asarray(tcp_pose_base[:3], dtype=float) * 1000.0
+    part = np.eye(4)
+    c, s = math.cos(part_yaw_rad), math.sin(part_yaw_rad)
+    part[:2, :2] = np.array([[c, -s], [s, c]])
+    part[:3, 3] = np.asarray(part_centre_base_m, dtype=float) * 1000.0
+    return np.linalg.inv(part) @ tcp
 
 
 PoseSource = Callable[[], Awaitable[np.ndarray]]
