@@ -1,0 +1,108 @@
+"""What the camera twin is wired to: the projector view, the robot's TCP pose in the part frame,
+the projector's mount on the tool, the part's placement error, the renderer by name.
+
+Re-exported by :mod:`sim.camera.twin`; the composition root and the stream twin build a
+:class:`sim.camera.twin.SimCamera`'s sources from these.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Awaitable, Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from sim.camera.mesh_scene import MeshScene
+from sim.camera.quality import Quality
+
+
+def _projector_offset(baseline_mm: float = 60.0, standoff_mm: float = 300.0) -> np.ndarray:
+    """Camera-to-projector pose: ``baseline_mm`` along the camera's +x, turned about the
+    camera's y so its axis meets the optical axis at ``standoff_mm``."""
+    a = math.atan2(baseline_mm, standoff_mm)
+    c, s = math.cos(a), math.sin(a)
+    off = np.eye(4)
+    off[:3, :3] = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+    off[0, 3] = baseline_mm
+    return off
+
+
+DEFAULT_PROJECTOR_OFFSET = _projector_offset()
+
+
+@dataclass(frozen=True)
+class ProjectorView:
+    """What the projector casts now: linear RGB (H, W, 3) in [0, 1], brightness 0..1."""
+
+    image: np.ndarray
+    brightness: float = 1.0
+    sequence: int = 0
+    key: str | None = None  # the image's identity if the source knows it (saves hashing it)
+
+
+def view_from_framebuffer(
+    framebuffer: np.ndarray, brightness_pct: float, sequence: int = 0, key: str | None = None
+) -> ProjectorView:
+    """The screen twin's framebuffer (uint8, linear code values; sim/screen/firmware.py emits
+    ``framebuffer / 255 x brightness``) as a projector view. ``key`` names the content if the
+    caller knows it (the screen's display sequence, the image CRC)."""
+    fb = np.asarray(framebuffer)
+    if fb.ndim == 2:
+        fb = np.repeat(fb[..., None], 3, axis=-1)
+    return ProjectorView(fb.astype(np.float32) / 255.0, brightness_pct / 100.0, sequence, key)
+
+
+def tcp_in_part_mm(
+    tcp_pose_base: Sequence[float],
+    part_centre_base_m: Sequence[float],
+    part_yaw_rad: float = 0.0,
+) -> np.ndarray:
+    """The camera pose for a pose source: the robot's TCP pose (UR form: metres and a rotation
+    vector, base frame; the TCP is the camera's optical centre with OpenCV axes) as a 4x4 in
+    the part frame in millimetres. The part frame is the base frame turned by ``part_yaw_rad``
+    about z and moved to ``part_centre_base_m`` (sim/robot/layout.py)."""
+    from scipy.spatial.transform import Rotation
+
+    tcp = np.eye(4)
+    tcp[:3, :3] = Rotation.from_rotvec(np.asarray(tcp_pose_base[3:6], dtype=float)).as_matrix()
+    tcp[:3, 3] = np.asarray(tcp_pose_base[:3], dtype=float) * 1000.0
+    part = np.eye(4)
+    c, s = math.cos(part_yaw_rad), math.sin(part_yaw_rad)
+    part[:2, :2] = np.array([[c, -s], [s, c]])
+    part[:3, 3] = np.asarray(part_centre_base_m, dtype=float) * 1000.0
+    return np.linalg.inv(part) @ tcp
+
+
+PoseSource = Callable[[], Awaitable[np.ndarray]]
+PatternSource = Callable[[], Awaitable[ProjectorView]]
+
+
+class Renderer(Protocol):
+    def render(self, scene: MeshScene) -> np.ndarray: ...
+
+
+def make_renderer(engine: str, quality: str | Quality) -> Renderer:
+    """ "gl" (:class:`sim.camera.mesh_renderer.MeshRenderer`) or "numpy" (the reference)."""
+    if engine == "gl":
+        from sim.camera.mesh_renderer import MeshRenderer
+
+        return MeshRenderer(quality)
+    if engine == "numpy":
+        from sim.camera.mesh_reference import NumpyMeshRenderer
+
+        return NumpyMeshRenderer(quality)
+    raise ValueError(f"unknown camera-twin engine {engine!r}; expected 'gl' or 'numpy'")
+
+
+def placement_pose(rng: np.random.Generator, sigma_mm: float, sigma_deg: float) -> np.ndarray:
+    """A random placement error of the part on its fixture: in-plane shift (x, y) and yaw about
+    the part's z, each Gaussian with the given standard deviation."""
+    dx, dy = rng.normal(0.0, sigma_mm, 2) if sigma_mm > 0 else (0.0, 0.0)
+    yaw = math.radians(rng.normal(0.0, sigma_deg)) if sigma_deg > 0 else 0.0
+    t = np.eye(4)
+    c, s = math.cos(yaw), math.sin(yaw)
+    t[:2, :2] = [[c, -s], [s, c]]
+    t[0, 3], t[1, 3] = dx, dy
+    return t
