@@ -7,12 +7,15 @@ are merged into one element first (same answer, far smaller problem); faces no c
 are unreachable and drop out.
 
 Branch and bound (paper section 6): a depth-first search tree whose nodes hold the captures
-chosen so far. Each node branches into at most ``max_children`` (5) children: the uncovered
-area's best candidates by new area (ties to the lower candidate index), child k also excluding
-the candidates of children 1..k-1 so no set is visited twice. A node is pruned when the captures
+chosen so far. Each node branches into at most ``max_children`` (5) children, ranked by new area
+(ties to the lower candidate index), child k also excluding the candidates of children 1..k-1 so
+no set is visited twice. A node is pruned when the captures
 it holds plus a lower bound on those still needed (the fewest of the remaining gains, largest
 first, that could reach the target) cannot beat the best plan found. The greedy plan is the
-first incumbent. The search stops at a node budget (deterministic) or at the time limit (a safety
+first incumbent. Where it fits in five children, a node branches on one uncovered element
+instead: one child per candidate still able to cover it, plus one that leaves it uncovered if
+the target allows that; such a node loses no completion (see :func:`_branching`). The search
+stops at a node budget (deterministic) or at the time limit (a safety
 net; a run cut by it says so, since its answer may then depend on the machine's speed).
 """
 
@@ -110,10 +113,10 @@ def branch_and_bound(
     cut = False
     timed_out = False
 
-    # explicit stack of (chosen, uncovered, area, excluded) for a depth-first walk
-    stack: list[tuple[list[int], np.ndarray, float, np.ndarray]] = [
-        ([], np.ones(covers.shape[1], bool), 0.0, np.zeros(covers.shape[0], bool))
-    ]
+    # explicit stack of (chosen, uncovered, area, excluded, dropped) for a depth-first walk
+    n_c, n_e = covers.shape
+    Node = tuple[list[int], np.ndarray, float, np.ndarray, np.ndarray]
+    stack: list[Node] = [([], np.ones(n_e, bool), 0.0, np.zeros(n_c, bool), np.zeros(n_e, bool))]
     while stack:
         if nodes >= node_limit:
             cut = True
@@ -121,7 +124,7 @@ def branch_and_bound(
         if (nodes & 255) == 0 and time.perf_counter() - t0 > time_limit_s:
             cut = timed_out = True
             break
-        chosen, uncovered, area, excluded = stack.pop()
+        chosen, uncovered, area, excluded, dropped = stack.pop()
         nodes += 1
         if area >= p.target - tol:
             if len(chosen) < len(best) or (len(chosen) == len(best) and area > best_area + tol):
@@ -137,14 +140,24 @@ def branch_and_bound(
         lower = int(np.searchsorted(reach, need)) + 1
         if len(chosen) + lower >= len(best):
             continue
-        order = np.lexsort((np.arange(len(gains)), -gains))
-        kids = [int(c) for c in order[:max_children] if gains[c] > 0]
-        # push in reverse so the best child is explored first; child k excludes kids[:k]
+        branch = _branching(p, uncovered, excluded, dropped, gains, need, max_children)
+        if branch is None:
+            continue  # an element that must be covered has no candidate left
+        kids, skip = branch
+        # pushed in reverse so the best child is explored first; child k excludes kids[:k]
+        if skip is not None:
+            # the last child: leave element `skip` to chance (its covers are all excluded)
+            ex = excluded.copy()
+            ex[kids] = True
+            dr = dropped.copy()
+            dr[skip] = True
+            stack.append((chosen, uncovered, area, ex, dr))
         for k in range(len(kids) - 1, -1, -1):
             c = kids[k]
             ex = excluded.copy()
             ex[kids[:k]] = True
-            stack.append(([*chosen, c], uncovered & ~p.covers[c], area + float(gains[c]), ex))
+            child_uncovered = uncovered & ~p.covers[c]
+            stack.append(([*chosen, c], child_uncovered, area + float(gains[c]), ex, dropped))
     return SearchResult(
         best,
         best_area,
@@ -154,6 +167,47 @@ def branch_and_bound(
         seconds=time.perf_counter() - t0,
         notes={"greedy_captures": len(incumbent.captures)},
     )
+
+
+def _branching(
+    p: CoverProblem,
+    uncovered: np.ndarray,
+    excluded: np.ndarray,
+    dropped: np.ndarray,
+    gains: np.ndarray,
+    need: float,
+    max_children: int,
+) -> tuple[list[int], int | None] | None:
+    """The node's children: (candidates to add, element of the "leave it" child or None), or
+    None when the node cannot be completed.
+
+    Element branching, where it fits in ``max_children``: every completion either covers an
+    uncovered element (by one of its remaining candidates) or leaves it uncovered, which it may
+    only where the element weighs no more than the slack (the coverable uncovered area minus
+    what is still needed). The node branches on the element with the fewest such children
+    (ties to the heavier, then the lower index), so no completion is lost. Where every element
+    needs more children than that, the node branches on the largest gains, as the paper does.
+    Children are ranked by new area, ties to the lower candidate index.
+    """
+    allowed = ~excluded & (gains > 0)
+    open_cov = p.covers[:, uncovered] & allowed[:, None]  # (C, U)
+    counts = open_cov.sum(axis=0)
+    elems = np.flatnonzero(uncovered)
+    slack = float(p.weights[elems[counts > 0]].sum()) - need
+    must = p.weights[elems] > slack
+    if (must & (dropped[elems] | (counts == 0))).any():
+        return None
+    n_kids = counts + (~must).astype(np.int64)  # the "leave it" child where allowed
+    n_kids = np.where(dropped[elems] | (counts == 0), np.iinfo(np.int64).max, n_kids)
+    if len(elems):
+        k = int(np.lexsort((elems, -p.weights[elems], n_kids))[0])
+        if n_kids[k] <= max_children:
+            pool = np.flatnonzero(open_cov[:, k])
+            kids = [int(c) for c in pool[np.lexsort((pool, -gains[pool]))]]
+            return kids, (None if must[k] else int(elems[k]))
+    pool = np.flatnonzero(allowed)
+    order = pool[np.lexsort((pool, -gains[pool]))]
+    return [int(c) for c in order[:max_children]], None
 
 
 @dataclass
@@ -166,20 +220,34 @@ class OptimumResult:
 
 
 def exact_optimum(p: CoverProblem, time_limit_s: float = 60.0) -> OptimumResult:
-    """min sum x_c  s.t.  y_e <= sum_c covers[c, e] x_c,  sum_e w_e y_e >= target,
-    x binary, 0 <= y <= 1 (y needs no integrality: it is at most 1 only where covered)."""
+    """The fewest candidates reaching the target, by HiGHS.
+
+    Full cover (the target is all the reachable area): ``sum_c covers[c, e] x_c >= 1`` for
+    every element. Partial cover: ``y_e <= sum_c covers[c, e] x_c`` and
+    ``sum_e w_e y_e >= target`` with ``0 <= y <= 1`` (y needs no integrality: it can reach 1
+    only where covered) and the weights taken as fractions of the area, for conditioning. The
+    full case is not left to the partial form: with the target equal to the total weight its
+    one constraint is tight to the solver's tolerance, and HiGHS was seen to return a worse
+    "optimum" there. The answer is checked against the target before it is reported optimal.
+    """
     t0 = time.perf_counter()
     n_c, n_e = p.covers.shape
-    cost = np.concatenate([np.ones(n_c), np.zeros(n_e)])
-    a_cov = sparse.hstack([-sparse.csr_matrix(p.covers.T.astype(np.float64)), sparse.eye(n_e)])
-    a_tgt = sparse.csr_matrix(np.concatenate([np.zeros(n_c), p.weights])[None, :])
-    # a hair of slack on the target so floating-point sums that reach it count as reaching it
-    slack = _TOL * max(p.total_area, 1.0)
-    cons = [
-        LinearConstraint(a_cov, -np.inf, 0.0),
-        LinearConstraint(a_tgt, p.target - slack, np.inf),
-    ]
-    integrality = np.concatenate([np.ones(n_c), np.zeros(n_e)])
+    cov_t = sparse.csr_matrix(p.covers.T.astype(np.float64))
+    scale = max(float(p.weights.sum()), 1e-12)
+    full = p.target >= p.reachable_area * (1.0 - 1e-12)
+    if full:
+        cost = np.ones(n_c)
+        cons = [LinearConstraint(cov_t, 1.0, np.inf)]
+        integrality = np.ones(n_c)
+    else:
+        cost = np.concatenate([np.ones(n_c), np.zeros(n_e)])
+        a_cov = sparse.hstack([-cov_t, sparse.eye(n_e)])
+        a_tgt = sparse.csr_matrix(np.concatenate([np.zeros(n_c), p.weights / scale])[None, :])
+        cons = [
+            LinearConstraint(a_cov, -np.inf, 0.0),
+            LinearConstraint(a_tgt, p.target / scale - _TOL, np.inf),
+        ]
+        integrality = np.concatenate([np.ones(n_c), np.zeros(n_e)])
     res = milp(
         cost,
         constraints=cons,
@@ -189,7 +257,12 @@ def exact_optimum(p: CoverProblem, time_limit_s: float = 60.0) -> OptimumResult:
     )
     x = res.x[:n_c] if res.x is not None else np.zeros(n_c)
     chosen = [int(i) for i in np.flatnonzero(x > 0.5)]
-    bound = float(getattr(res, "mip_dual_bound", np.nan) or np.nan)
-    if res.status == 0:
-        bound = float(len(chosen))
-    return OptimumResult(chosen, res.status == 0, bound, str(res.message), time.perf_counter() - t0)
+    got = float(p.weights[p.covers[chosen].any(axis=0)].sum()) if chosen else 0.0
+    reaches = got >= p.target - _TOL * max(p.total_area, 1.0)
+    bound = getattr(res, "mip_dual_bound", None)
+    lower = float(bound) if bound is not None and np.isfinite(bound) else float("nan")
+    optimal = bool(res.status == 0 and reaches)
+    if optimal:
+        lower = float(len(chosen))
+    status = str(res.message) if reaches else f"{res.message} (solution misses the target)"
+    return OptimumResult(chosen, optimal, lower, status, time.perf_counter() - t0)

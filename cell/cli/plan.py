@@ -1,0 +1,286 @@
+"""``cell plan PART``: plan the captures that inspect a part, from the study's success maps.
+
+    cell plan emblem --material metal --pattern interlaced-xy --px-per-mm 15 --threshold 0.8 \\
+        --out recipes/emblem-interlaced-xy.yaml [--study docs/study/success.csv] [--time-limit-s 60]
+
+PART is a mesh (STL, OBJ, PLY; mm, in the part frame) or a built-in part (``emblem``). Writes the
+recipe (schema cell-recipe/1), and next to it (or in --report-dir) NAME.plan.md and NAME.plan.csv
+(one row per capture: the paper's Table 5 columns) and NAME.plan.png (the part coloured by
+capture, uncovered faces in red). Prints as its last line one JSON object with captures,
+coverage_pct, optimum_captures, greedy_captures, seconds and more. The same inputs give the same
+outputs (unless the search's time limit cuts it, which the JSON reports as time_limit_hit).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+import zlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from cell import compose
+from cell.hal import PATTERN_KINDS
+from cell.planning.admissible import DEFAULT_CHI, pick_map, read_study_rows, success_maps
+from cell.planning.ordering import angular_proxy
+from cell.planning.parts import load_part
+from cell.planning.planner import Plan, PlanSettings, make_plan
+from cell.planning.report import coverage_png, table_csv, table_markdown
+from cell.planning.visibility import Rig
+from cell.recipe.schema import SCHEMA, load_recipe
+
+DEFAULT_STUDY = Path("docs/study/success.csv")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "plan",
+        help="plan the captures that inspect a part (recipe, table, picture)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("part", help="mesh path (STL/OBJ/PLY, mm) or built-in part name (emblem)")
+    p.add_argument("--material", choices=("metal", "dielectric"), default="metal")
+    p.add_argument("--pattern", choices=PATTERN_KINDS, default="interlaced-xy")
+    p.add_argument("--px-per-mm", type=float, default=15.0, help="scale at the part centre")
+    p.add_argument("--threshold", type=float, default=DEFAULT_CHI, help="chi (default 0.8)")
+    p.add_argument("--out", type=Path, required=True, help="recipe YAML to write")
+    p.add_argument(
+        "--study", type=Path, default=None, help=f"success.csv (default {DEFAULT_STUDY})"
+    )
+    p.add_argument("--rog-mm", type=float, default=None, help="region size (default: best)")
+    p.add_argument("--defects", default=None, help="defect kinds to require (default: all)")
+    p.add_argument("--aggregate", choices=("mean", "min"), default="mean")
+    p.add_argument("--coverage", type=float, default=0.999, help="target fraction of the area")
+    p.add_argument("--time-limit-s", type=float, default=60.0)
+    p.add_argument("--node-limit", type=int, default=200_000)
+    p.add_argument("--step-deg", type=float, default=10.0, help="candidate grid step")
+    p.add_argument("--limit-deg", type=float, default=80.0, help="candidate yaw/pitch limit")
+    p.add_argument("--report-dir", type=Path, default=None, help="default: beside the recipe")
+    p.add_argument("--id", type=int, default=None, help="recipe id (default: from the name)")
+    p.add_argument("--name", default=None, help="recipe name (default: the --out file's stem)")
+    p.add_argument("--no-verify", action="store_true", help="skip the face-id render check")
+    p.add_argument("--no-robot", action="store_true", help="ignore robot reachability")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    t_start = time.perf_counter()
+    study = args.study or DEFAULT_STUDY
+    if not study.is_file():
+        print(f"cell plan: no study CSV at {study} (give --study)", file=sys.stderr)
+        return 2
+    try:
+        part = load_part(args.part)
+        defects = tuple(args.defects.split(",")) if args.defects else None
+        maps = success_maps(
+            read_study_rows(study), args.material, args.pattern, defects, args.aggregate
+        )
+        smap = pick_map(maps, args.threshold, args.rog_mm, args.px_per_mm)
+    except (OSError, ValueError) as exc:
+        print(f"cell plan: {exc}", file=sys.stderr)
+        return 2
+    geometry = compose.planner_geometry()
+    rig = Rig(standoff_mm=geometry["standoff_mm"], px_per_mm=args.px_per_mm)
+    pose_fn = compose.planner_pose_fn()
+    if args.no_robot:
+        reach_fn, travel_fn = None, angular_proxy(pose_fn, rig.standoff_mm)
+    else:
+        reach_fn, travel_fn = compose.planner_robot(args.step_deg, args.limit_deg, rig.standoff_mm)
+    settings = PlanSettings(
+        chi=args.threshold,
+        coverage=args.coverage,
+        step_deg=args.step_deg,
+        limit_deg=args.limit_deg,
+        time_limit_s=args.time_limit_s,
+        node_limit=args.node_limit,
+    )
+    plan = make_plan(part, smap, rig, pose_fn, travel_fn, reach_fn, settings)
+    verify = None if args.no_verify else _verify(plan)
+
+    name = args.name or args.out.stem
+    report_dir = args.report_dir or args.out.parent
+    stem = report_dir / name
+    report_dir.mkdir(parents=True, exist_ok=True)
+    recipe = recipe_dict(plan, args, name, study, travel_is_robot=not args.no_robot)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(_yaml_text(recipe, plan))
+    load_recipe(args.out)  # what we wrote must be a valid recipe
+    Path(f"{stem}.plan.md").write_text(_markdown(plan, name, study, verify))
+    Path(f"{stem}.plan.csv").write_text(table_csv(plan.rows))
+    labels = [f"{r.n}: yaw {r.yaw_deg:g}, pitch {r.pitch_deg:g}" for r in plan.rows]
+    title = (
+        f"{part.name}: {smap.label}, {args.px_per_mm:g} px/mm, chi {args.threshold:g} - "
+        f"{len(plan.order)} captures, {plan.coverage_pct:.2f}% inspected"
+    )
+    coverage_png(f"{stem}.plan.png", part, plan.owner, labels, title)
+    summary = _summary(plan, verify, time.perf_counter() - t_start)
+    summary.update(recipe=str(args.out), table=f"{stem}.plan.md", picture=f"{stem}.plan.png")
+    print(json.dumps(summary, sort_keys=True), flush=True)
+    return 0
+
+
+def _verify(plan: Plan) -> dict[str, Any]:
+    """Render each capture's face ids and check the faces it claims are seen there."""
+    areas = plan.part.face_areas_mm2
+    claimed_area = confirmed_area = 0.0
+    missing_faces = 0
+    per_capture = []
+    seen_any = np.zeros(len(areas), bool)
+    rig = plan.rig
+    renderer = compose.planner_face_id_renderer(
+        plan.part.mesh, rig.sensor_px[0], rig.sensor_px[1], rig.focal_px, rig.principal_px
+    )
+    with renderer:
+        for vp, faces in zip(plan.capture_views, plan.claimed, strict=True):
+            ids = renderer.render(vp.camera_to_part)
+            seen = np.bincount(ids[ids >= 0].ravel(), minlength=len(areas)) > 0
+            ok = seen[faces]
+            seen_any[faces[ok]] = True
+            claimed_area += float(areas[faces].sum())
+            confirmed_area += float(areas[faces[ok]].sum())
+            missing_faces += int((~ok).sum())
+            per_capture.append(float(areas[faces[ok]].sum() / max(areas[faces].sum(), 1e-12)))
+    covered = plan.owner >= 0
+    render_cov = float(areas[covered & seen_any].sum()) / plan.part.inspectable_area_mm2
+    return {
+        "confirmed_pct": 100.0 * confirmed_area / max(claimed_area, 1e-12),
+        "faces_not_confirmed": missing_faces,
+        "render_coverage_pct": 100.0 * render_cov,
+        "per_capture_confirmed_pct": [round(100 * x, 3) for x in per_capture],
+    }
+
+
+def _summary(plan: Plan, verify: dict[str, Any] | None, seconds: float) -> dict[str, Any]:
+    p = plan.problem
+    out: dict[str, Any] = {
+        "part": plan.part.source,
+        "study_map": plan.success.label,
+        "captures": len(plan.order),
+        "coverage_pct": round(plan.coverage_pct, 4),
+        "covered_mm2": round(plan.covered_area_mm2, 3),
+        "inspectable_mm2": round(plan.part.inspectable_area_mm2, 3),
+        "reachable_pct": round(100 * p.reachable_area / p.total_area, 4),
+        "target_pct": round(100 * p.target / p.total_area, 4),
+        "optimum_captures": len(plan.optimum.captures) if plan.optimum.optimal else None,
+        "optimum_lower_bound": plan.optimum.lower_bound,
+        "optimum_proven": plan.optimum.optimal,
+        "greedy_captures": len(plan.greedy.captures),
+        "bnb_nodes": plan.bnb.nodes,
+        "bnb_complete": plan.bnb.complete,
+        "time_limit_hit": plan.bnb.time_limit_hit,
+        "candidates": len(plan.candidates),
+        "unreachable_candidates": len(plan.unreachable),
+        "tour_s": round(plan.tour_s, 3),
+        "seconds": round(seconds, 2),
+    }
+    if verify is not None:
+        out["render_confirmed_pct"] = round(verify["confirmed_pct"], 4)
+        out["render_coverage_pct"] = round(verify["render_coverage_pct"], 4)
+        out["render_faces_not_confirmed"] = verify["faces_not_confirmed"]
+    return out
+
+
+def recipe_dict(
+    plan: Plan, args: argparse.Namespace, name: str, study: Path, travel_is_robot: bool
+) -> dict[str, Any]:
+    smap = plan.success
+    captures = []
+    for r in plan.rows:
+        captures.append(
+            {
+                "yaw_deg": r.yaw_deg,
+                "pitch_deg": r.pitch_deg,
+                "standoff_mm": plan.rig.standoff_mm,
+                "roi": {
+                    "x_px": r.roi_x_px,
+                    "y_px": r.roi_y_px,
+                    "width_px": r.roi_width_px,
+                    "height_px": r.roi_height_px,
+                },
+            }
+        )
+    mesh = f"builtin:{args.part}" if plan.part.source.startswith("builtin:") else str(args.part)
+    digest = hashlib.sha256(study.read_bytes()).hexdigest()[:16]
+    return {
+        "schema": SCHEMA,
+        "id": args.id if args.id is not None else 1000 + zlib.crc32(name.encode()) % 60000,
+        "name": name,
+        "version": 1,
+        "part": {"mesh": mesh, "material": args.material},
+        "pattern": {
+            "kind": args.pattern,
+            "rog_mm": smap.rog_mm,
+            # the schema wants >= 2 levels; the reference pattern (one uniform light) uses none
+            "levels": max(smap.levels, 2),
+            "colour": True,
+            "brightness_pct": 80,
+        },
+        "camera": {"exposure_us": 2000, "gain_db": 0, "pixel_format": "rgb8"},
+        "captures": captures,
+        "golden": {"path": f"golden/{name}"},
+        "plan": {
+            "tool": "cell plan",
+            "px_per_mm": args.px_per_mm,
+            "chi": args.threshold,
+            "study": str(study),
+            "study_sha256_16": digest,
+            "study_map": smap.label,
+            "defects": list(smap.defects),
+            "aggregate": smap.aggregate,
+            "coverage_pct": round(plan.coverage_pct, 4),
+            "inspectable_mm2": round(plan.part.inspectable_area_mm2, 3),
+            "optimum_captures": len(plan.optimum.captures) if plan.optimum.optimal else None,
+            "greedy_captures": len(plan.greedy.captures),
+            "tour_s": round(plan.tour_s, 3),
+            "travel_model": "robot twin moveJ" if travel_is_robot else "angular proxy",
+        },
+    }
+
+
+def _yaml_text(recipe: dict[str, Any], plan: Plan) -> str:
+    head = (
+        f"# Planned by `cell plan` for {plan.part.source} ({plan.success.label}).\n"
+        "# Captures are in the order the robot takes them; docs/planning.md explains the method.\n"
+    )
+    return head + yaml.safe_dump(recipe, sort_keys=False, default_flow_style=None, width=100)
+
+
+def _markdown(plan: Plan, name: str, study: Path, verify: dict[str, Any] | None) -> str:
+    p, s = plan.problem, plan.settings
+    opt = (
+        f"{len(plan.optimum.captures)} (proven optimal)"
+        if plan.optimum.optimal
+        else f">= {plan.optimum.lower_bound:g} (not proven: {plan.optimum.status})"
+    )
+    lines = [
+        f"# Plan {name}: {plan.part.source}, {plan.success.label}",
+        "",
+        f"- study: `{study}`; chi = {s.chi:g}; scale {plan.rig.px_per_mm:g} px/mm at "
+        f"{plan.rig.standoff_mm:g} mm; defects {', '.join(plan.success.defects)} "
+        f"({plan.success.aggregate})",
+        f"- candidates: {len(plan.candidates)} reachable of "
+        f"{len(plan.candidates) + len(plan.unreachable)} (yaw/pitch every {s.step_deg:g} deg "
+        f"to +-{s.limit_deg:g})",
+        f"- inspectable {p.total_area:,.2f} mm², reachable {100 * p.reachable_area / p.total_area:.2f}%, "
+        f"target {100 * p.target / p.total_area:.2f}%",
+        f"- captures: branch and bound {len(plan.order)} ({plan.bnb.nodes} nodes, "
+        f"{'complete' if plan.bnb.complete else 'cut by its limit'}), greedy "
+        f"{len(plan.greedy.captures)}, exact optimum {opt}",
+        f"- inspected {plan.covered_area_mm2:,.2f} mm² = {plan.coverage_pct:.2f}%; "
+        f"tour (home, captures, home) {plan.tour_s:.2f} s",
+    ]
+    if verify is not None:
+        lines.append(
+            f"- face-id render check: {verify['confirmed_pct']:.2f}% of the claimed area seen "
+            f"in the renders ({verify['faces_not_confirmed']} face claims not confirmed); "
+            f"coverage by the renders {verify['render_coverage_pct']:.2f}%"
+        )
+    lines += ["", table_markdown(plan.rows, p.total_area)]
+    return "\n".join(lines)

@@ -1,0 +1,162 @@
+"""The planning pipeline: part + success map + rig -> ordered captures, table and coverage.
+
+Robot geometry comes in as functions (the composition root provides the robot twin's): where
+the camera is for a (yaw, pitch, standoff), which viewpoints the robot reaches without
+collision, and how long it takes between two of them.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cell.planning import search
+from cell.planning.admissible import SuccessMap
+from cell.planning.ordering import TravelFn, order_captures
+from cell.planning.parts import Part
+from cell.planning.report import CaptureRow
+from cell.planning.visibility import (
+    PoseFn,
+    Rig,
+    Viewpoint,
+    Visibility,
+    candidate_grid,
+    evaluate,
+    roi_for,
+    viewpoints,
+)
+
+ReachFn = Callable[[Sequence[tuple[float, float]], float], Sequence[bool]]
+"""(list of (yaw_deg, pitch_deg), standoff_mm) -> reachable without collision, per viewpoint."""
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    chi: float = 0.8
+    coverage: float = 0.999
+    step_deg: float = 10.0
+    limit_deg: float = 80.0
+    time_limit_s: float = 60.0
+    node_limit: int = 200_000
+    max_children: int = search.MAX_CHILDREN
+
+
+@dataclass
+class Plan:
+    part: Part
+    rig: Rig
+    success: SuccessMap
+    settings: PlanSettings
+    candidates: list[Viewpoint]  # reachable candidates, in grid order
+    unreachable: list[tuple[float, float]]
+    visibility: Visibility
+    problem: search.CoverProblem
+    bnb: search.SearchResult
+    greedy: search.SearchResult
+    optimum: search.OptimumResult
+    order: list[int]  # indices into candidates, in capture order
+    tour_s: float
+    rows: list[CaptureRow]
+    owner: np.ndarray  # (F,) position in ``order`` of the capture that first inspects a face
+    claimed: list[np.ndarray]  # per capture (in order): faces it inspects
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def covered_area_mm2(self) -> float:
+        return float(self.part.face_areas_mm2[self.owner >= 0].sum())
+
+    @property
+    def coverage_pct(self) -> float:
+        return 100.0 * self.covered_area_mm2 / self.part.inspectable_area_mm2
+
+    @property
+    def capture_views(self) -> list[Viewpoint]:
+        return [self.candidates[i] for i in self.order]
+
+
+def make_plan(
+    part: Part,
+    success: SuccessMap,
+    rig: Rig,
+    pose_fn: PoseFn,
+    travel_fn: TravelFn,
+    reach_fn: ReachFn | None = None,
+    settings: PlanSettings | None = None,
+) -> Plan:
+    s = settings or PlanSettings()
+    t: dict[str, float] = {}
+    t0 = time.perf_counter()
+    grid = candidate_grid(s.step_deg, s.limit_deg)
+    ok = list(reach_fn(grid, rig.standoff_mm)) if reach_fn is not None else [True] * len(grid)
+    reachable = [g for g, r in zip(grid, ok, strict=True) if r]
+    unreachable = [g for g, r in zip(grid, ok, strict=True) if not r]
+    views = viewpoints(reachable, pose_fn, rig.standoff_mm)
+    t["reach_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    vis = evaluate(part, views, rig, success, s.chi)
+    t["visibility_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    areas = part.face_areas_mm2
+    problem = search.build_problem(vis.inspected, areas, part.inspectable, s.coverage)
+    greedy = search.greedy(problem)
+    bnb = search.branch_and_bound(
+        problem, max_children=s.max_children, time_limit_s=s.time_limit_s, node_limit=s.node_limit
+    )
+    t["search_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    optimum = search.exact_optimum(problem, time_limit_s=s.time_limit_s)
+    t["milp_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    chosen = sorted(bnb.captures)  # the order of choice does not matter; the tour decides
+    order_local, tour_s, cost = order_captures(
+        [(views[i].yaw_deg, views[i].pitch_deg) for i in chosen], travel_fn
+    )
+    order = [chosen[k] for k in order_local]
+    t["ordering_s"] = time.perf_counter() - t0
+
+    rows, owner, claimed = _rows(part, rig, vis, order, order_local, cost)
+    return Plan(
+        part, rig, success, s, views, unreachable, vis, problem, bnb, greedy, optimum,
+        order, tour_s, rows, owner, claimed, t,
+    )  # fmt: skip
+
+
+def _rows(
+    part: Part,
+    rig: Rig,
+    vis: Visibility,
+    order: list[int],
+    order_local: list[int],
+    cost: np.ndarray,
+) -> tuple[list[CaptureRow], np.ndarray, list[np.ndarray]]:
+    areas = part.face_areas_mm2
+    total = part.inspectable_area_mm2
+    owner = np.full(len(areas), -1, np.int64)
+    rows, claimed = [], []
+    acc, prev = 0.0, 0
+    for n, (c, k) in enumerate(zip(order, order_local, strict=True)):
+        inspected = np.flatnonzero(vis.inspected[c])
+        new = inspected[owner[inspected] < 0]
+        owner[new] = n
+        seen = vis.front[c] & vis.in_fov[c] & vis.visible[c]
+        vp = vis.viewpoints[c]
+        # the capture reads the region holding every face it is credited with inspecting
+        x, y, w, h = roi_for(rig, vp, part, inspected)
+        new_area = float(areas[new].sum())
+        acc += new_area
+        image_area = float(areas[seen].sum())
+        travel = float(cost[prev, k + 1])
+        row = CaptureRow(
+            n + 1, vp.yaw_deg, vp.pitch_deg, x, y, w, h, image_area, new_area, acc,
+            100.0 * acc / total, travel,
+        )  # fmt: skip
+        rows.append(row)
+        claimed.append(inspected)
+        prev = k + 1
+    return rows, owner, claimed
