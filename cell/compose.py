@@ -37,6 +37,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "sim.study.bench",
 )
 COMMAND_MODULES += ("sim.camera.cli_render",)
+COMMAND_MODULES += ("cell.cli.plan",)
 COMMAND_MODULES += ("sim.robot.cli",)
 
 # ``cell twin NAME``: modules exposing ``add_arguments(parser)`` and ``run(args) -> int``.
@@ -189,3 +190,59 @@ async def build_cell(
         for twin in twins.values():
             await twin.stop()
         raise
+
+
+# planner hooks: `cell plan` (cell/cli/plan.py) reaches the robot twin's geometry and the face-id
+# renderer only through these; the imports stay lazy so planning loads no MuJoCo or GL unless used.
+
+
+def planner_geometry() -> dict[str, Any]:
+    """The cell's camera geometry for the planner, in mm (the robot twin's CellLayout)."""
+    from sim.robot.layout import DEFAULT_LAYOUT
+
+    return {"standoff_mm": DEFAULT_LAYOUT.standoff_m * 1000.0}
+
+
+def planner_pose_fn() -> Any:
+    """(yaw_deg, pitch_deg, standoff_mm) -> camera-to-part 4x4 in mm (sim.robot.viewpoints)."""
+    from sim.robot.viewpoints import camera_in_part
+
+    def pose(yaw_deg: float, pitch_deg: float, standoff_mm: float) -> Any:
+        t = camera_in_part(yaw_deg, pitch_deg, standoff_mm / 1000.0)
+        t[:3, 3] *= 1000.0
+        return t
+
+    return pose
+
+
+def planner_robot(step_deg: float, limit_deg: float, standoff_mm: float) -> tuple[Any, Any]:
+    """(reach_fn, travel_fn) from the robot twin's reachability map: viewpoints reachable without
+    collision, and moveJ time between the joint configurations the map chose."""
+    from dataclasses import replace
+
+    from sim.robot.layout import DEFAULT_LAYOUT
+    from sim.robot.motion import movej_time_s
+    from sim.robot.reach import reach_map
+
+    layout = replace(DEFAULT_LAYOUT, standoff_m=standoff_mm / 1000.0)
+    q = {(p.yaw_deg, p.pitch_deg): p.q for p in reach_map(layout, step_deg, limit_deg)}
+
+    def reach(views: Any, _standoff_mm: float) -> list[bool]:
+        return [q.get((float(y), float(p))) is not None for y, p in views]
+
+    def travel(a: tuple[float, float], b: tuple[float, float]) -> float:
+        qa, qb = q.get((float(a[0]), float(a[1]))), q.get((float(b[0]), float(b[1])))
+        if qa is None or qb is None:
+            raise ValueError(f"no joint configuration for viewpoint {a if qa is None else b}")
+        return movej_time_s(qa, qb)
+
+    return reach, travel
+
+
+def planner_face_id_renderer(
+    mesh: Any, width_px: int, height_px: int, focal_px: float, principal_px: tuple[float, float]
+) -> Any:
+    """A face-id renderer (sim.camera.faceid) with the planner's pinhole camera."""
+    from sim.camera.faceid import FaceIdRenderer
+
+    return FaceIdRenderer(mesh, width_px, height_px, focal_px, principal_px)
