@@ -189,3 +189,26 @@ def test_scene_json_round_trip_keeps_the_hash():
     assert back.scene_hash() == scene.scene_hash()
     assert back.part.defects == part.defects
     np.testing.assert_array_equal(back.projector.image, scene.projector.image)
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_emblem_mesh_matches_reference(gl, smooth):
+    emblem = pytest.importorskip("cell.planning.emblem")
+    from sim.camera.scene import METAL
+
+    part = MeshPart.from_trimesh("emblem", emblem.emblem_mesh(), METAL, smooth=smooth)
+    part = part.with_defects([part.defect_at("crater", (0.0, 20.0, 10.0), 1.5)])
+    intr = Intrinsics.from_fov(64, 64, 2 * math.degrees(math.atan(60 / 300)))
+    scene = MeshScene(
+        part,
+        intr,
+        look_at(_in_plane(20, -1), (0, 0, 0)),
+        Projector(look_at(_in_plane(20, +1), (0, 0, 0)), uniform_image(128, 128), throw=1.5),
+    )
+    img = gl["draft"].render(scene)
+    ref = NumpyMeshRenderer("draft").render(scene)
+    # a glint on a facet can flip where GL and embree pick different faces at an edge pixel,
+    # so the check is the share of differing pixels, not the RMSE
+    off = np.abs(img - ref) > 1e-3 * float(ref.mean()) + 1e-4 * np.abs(ref)
+    assert off.mean() < 0.01
+    assert (gl["draft"].face_ids(scene) == NumpyMeshRenderer("draft").face_ids(scene)).mean() > 0.99
