@@ -323,8 +323,9 @@ class MeshRenderer:
         return {
             "u_cam_pos": scene.camera_pose[:3, 3],
             "u_cam_rot": scene.camera_pose[:3, :3],
+            "u_cam_rot_t": scene.camera_pose[:3, :3].T,
             "u_proj_pos": p.pose[:3, 3],
-            "u_proj_rot": p.pose[:3, :3],
+            "u_proj_rot_t": p.pose[:3, :3].T,
             "u_proj_k": (pk.focal_px, pk.cx_px, pk.cy_px),
             "u_shadow_k": (sk.focal_px, sk.cx_px, sk.cy_px),
             "u_shadow_size": np.array([sk.width_px, sk.height_px], np.int32),

@@ -19,9 +19,10 @@ flat in vec3 v_fnormal;
 
 uniform vec3 u_cam_pos;      // camera centre [mm]
 uniform mat3 u_cam_rot;      // camera axes (OpenCV) in the part frame, as columns
+uniform mat3 u_cam_rot_t;    // its transpose (part frame to camera axes), set once per draw
 uniform vec4 u_cam_k;        // focal [px], cx, cy, half a sub-sample [px]
 uniform vec3 u_proj_pos;
-uniform mat3 u_proj_rot;     // projector axes in the part frame, as columns
+uniform mat3 u_proj_rot_t;   // part frame to projector axes (the transposed pose rotation)
 uniform vec3 u_proj_k;       // focal [px], cx, cy (at the image's resolution)
 uniform sampler2D u_shadow;  // R32F distance map of the projector
 uniform vec3 u_shadow_k;     // focal, cx, cy of the distance map
@@ -35,7 +36,7 @@ layout(location = 0) out vec4 frag;
 // Projector pixel coordinates of a point (z <= 0: behind the projector).
 vec3 to_projector(vec3 p)
 {
-    vec3 q = transpose(u_proj_rot) * (p - u_proj_pos);
+    vec3 q = u_proj_rot_t * (p - u_proj_pos);
     return vec3(u_proj_k.x * q.xy / max(q.z, 1e-9) + u_proj_k.yz, q.z);
 }
 
@@ -54,7 +55,7 @@ bool plane_hit(vec2 ij, vec3 p0, vec3 n, out vec3 hit)
 
 bool lit_by_projector(vec3 p, vec3 ng, vec3 to_l, float dist)
 {
-    vec3 q = transpose(u_proj_rot) * (p - u_proj_pos);
+    vec3 q = u_proj_rot_t * (p - u_proj_pos);
     if (q.z <= 0.0) return false;
     vec2 s = u_shadow_k.x * q.xy / q.z + u_shadow_k.yz;
     if (s.x < 0.0 || s.y < 0.0 || s.x >= float(u_shadow_size.x) || s.y >= float(u_shadow_size.y))
@@ -90,7 +91,7 @@ void main()
 #ifdef MESH_PREFILTER
         // the sub-sample's footprint: its four edge midpoints on the tangent plane, in the
         // projector image; the box is the axis-aligned hull of that parallelogram
-        vec3 q = transpose(u_cam_rot) * (p - u_cam_pos);
+        vec3 q = u_cam_rot_t * (p - u_cam_pos);
         vec2 ij = u_cam_k.x * q.xy / q.z + u_cam_k.yz;
         float h = u_cam_k.w;
         vec3 a0, a1, b0, b1;
