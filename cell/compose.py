@@ -45,6 +45,7 @@ TWINS: dict[str, tuple[str, str]] = {}
 TWINS["screen"] = ("sim.screen.standalone", "pattern screen firmware on a pty and socket://")
 TWINS["plc"] = ("sim.plc.standalone", "line PLC (conveyor, gate, handshake) on Modbus TCP")
 TWINS["robot"] = ("sim.robot.standalone", "UR5e controller emulator (ur-rtde ports) on MuJoCo")
+TWINS["camera"] = ("sim.camera.stream_standalone", "camera twin: network camera, MJPEG over HTTP")
 
 
 # ------------------------------------------------------------------------------ twin processes
