@@ -212,3 +212,30 @@ def test_emblem_mesh_matches_reference(gl, smooth):
     off = np.abs(img - ref) > 1e-3 * float(ref.mean()) + 1e-4 * np.abs(ref)
     assert off.mean() < 0.01
     assert (gl["draft"].face_ids(scene) == NumpyMeshRenderer("draft").face_ids(scene)).mean() > 0.99
+
+
+def test_emblem_file_keeps_the_planners_face_order(gl):
+    from pathlib import Path
+
+    from sim.camera.mesh_scene import load_part
+
+    path = Path(__file__).resolve().parent.parent / "recipes" / "parts" / "emblem.ply"
+    if not path.is_file():
+        pytest.skip("recipes/parts/emblem.ply not there")
+    planner = pytest.importorskip("cell.planning.parts")
+    part = load_part(str(path), "metal")
+    theirs = planner.load_mesh(path)
+    np.testing.assert_array_equal(part.faces, np.asarray(theirs.faces))
+    np.testing.assert_allclose(part.vertices_mm, np.asarray(theirs.vertices))
+
+
+def test_smith_g_and_point_sampling_match_reference():
+    from sim.camera.quality import Quality
+
+    point = Quality("point", supersample=2, prefilter=False, lobe_samples=1)
+    scene = scene_for(plate_part("metal"), 82, 82).with_(g="smith")  # G models differ near grazing
+    with MeshRenderer(point) as r:
+        img = r.render(scene)
+    assert_close(img, NumpyMeshRenderer(point).render(scene))
+    v_cavity = NumpyMeshRenderer(point).render(scene.with_(g="v-cavity"))
+    assert not np.allclose(img, v_cavity, rtol=1e-3)  # the define took effect

@@ -234,11 +234,14 @@ def plate_defect(
 
 
 def load_part(
-    path: str, material: Material | str = "metal", name: str | None = None, smooth: bool = True
+    path: str, material: Material | str = "metal", name: str | None = None, smooth: bool = False
 ) -> MeshPart:
-    """A part from a mesh file trimesh reads (STL, OBJ, PLY, GLB), in mm."""
+    """A part from a mesh file trimesh reads (STL, OBJ, PLY, GLB), in mm, with the file's face
+    order kept (``process=False``), so face ids match the planner's (cell.planning.parts).
+    ``smooth`` interpolates vertex normals; leave it off for faceted parts whose creases share
+    vertices (it would round the creases)."""
     mat = MATERIALS[material] if isinstance(material, str) else material
-    loaded = trimesh.load(path, force="mesh")
+    loaded = trimesh.load(path, force="mesh", process=False)
     if not isinstance(loaded, trimesh.Trimesh):
         raise ValueError(f"{path}: not a single triangle mesh")
     return MeshPart.from_trimesh(name or loaded.metadata.get("name", path), loaded, mat, (), smooth)
