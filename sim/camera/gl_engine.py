@@ -37,8 +37,9 @@ class GlEngine:
     ``quality``: a preset name or :class:`Quality`. ``width_limit``: the widest framebuffer a
     batch may use [px]; ``max_pixels``: the most pixels one draw shades (bounds memory and the
     read-back). ``g``: the geometry term, V-cavity (the paper's) or Smith (Mitsuba's).
-    ``march_step_mm``, ``march_steps``: step length and most steps of the height-field march on
-    the parallax path (the numpy reference's 0.004 mm and 400).
+    ``march_steps``: most steps of the height-field marches on the parallax path;
+    ``march_step_mm``: the shadow march's smallest step is a quarter of it (the numpy
+    reference's uniform step is 0.004 mm).
     ``full_path``: force the parallax path on (True) or off (False); None chooses per scene.
     Construction does no GL work; the context opens on the first render, ``close()`` frees it.
     """
@@ -107,22 +108,27 @@ class GlEngine:
         return self.render_batch([scene])[0]
 
     def render_batch(self, scenes: Sequence[Scene]) -> list[np.ndarray]:
-        """Images of ``scenes`` in order; scenes of one image size share framebuffers and draws."""
+        """Images of ``scenes`` in order. Scenes that need the same program share draws: each
+        is a tile of one framebuffer, tiles sized to the largest image of the draw (images of
+        similar size are drawn together, so the padding costs little)."""
         out: list[np.ndarray | None] = [None] * len(scenes)
-        groups: dict[tuple[int, int, tuple[str, ...]], list[int]] = defaultdict(list)
+        by_variant: dict[tuple[str, ...], list[int]] = defaultdict(list)
+        sizes = [plate.image_size(s) for s in scenes]
         for i, s in enumerate(scenes):
-            groups[(*plate.image_size(s), self._variant(s))].append(i)
-        for (w, h, variant), idx in groups.items():
+            by_variant[self._variant(s)].append(i)
+        for i, (w, h) in enumerate(sizes):
             if w == 0 or h == 0:
-                for i in idx:
-                    out[i] = np.zeros((h, w, 3), np.float32)
-                continue
-            per_draw = self._tiles_per_draw(w, h)
-            for start in range(0, len(idx), per_draw):
-                chunk = idx[start : start + per_draw]
-                images = self._draw_tiles([scenes[i] for i in chunk], w, h, variant)
-                for i, img in zip(chunk, images, strict=True):
-                    out[i] = img
+                out[i] = np.zeros((h, w, 3), np.float32)
+        for variant, idx in by_variant.items():
+            for tile, members in _size_classes(idx, sizes):
+                per_draw = self._tiles_per_draw(*tile)
+                for start in range(0, len(members), per_draw):
+                    chunk = members[start : start + per_draw]
+                    images = self._draw_tiles(
+                        [scenes[i] for i in chunk], [sizes[i] for i in chunk], tile, variant
+                    )
+                    for i, img in zip(chunk, images, strict=True):
+                        out[i] = img
         return [img for img in out if img is not None]
 
     def _tiles_per_draw(self, w: int, h: int) -> int:
@@ -138,12 +144,19 @@ class GlEngine:
         """Compile-time switches of the program a scene needs. Separate programs, not runtime
         branches: llvmpipe pays for code it skips with masked SIMD execution."""
         full = plate.needs_parallax(scene) if self.full_path is None else self.full_path
-        v = ("EMITTER_SCREEN",) if scene.emitter == "screen" else ()
+        v: tuple[str, ...] = ("EMITTER_SCREEN", "BOX_SAT") if scene.emitter == "screen" else ()
+        if scene.emitter == "projector" and gp.max_footprint_regions(scene, self.quality) > 0.98:
+            v = ("BOX_SAT",)
         return (*v, "FULL_PATH") if full and plate.has_relief(scene.defects) else v
 
     def _draw_tiles(
-        self, scenes: list[Scene], w: int, h: int, variant: tuple[str, ...]
+        self,
+        scenes: list[Scene],
+        sizes: list[tuple[int, int]],
+        tile: tuple[int, int],
+        variant: tuple[str, ...],
     ) -> list[np.ndarray]:
+        w, h = tile
         self._ctx.open()
         packed = gp.pack(scenes)
         self._ctx.upload("u_params", packed.params)
@@ -159,10 +172,9 @@ class GlEngine:
             {"u_tile": (w, h), "u_tiles_x": across, "u_ntiles": len(scenes)},
         )
         images = []
-        for t in range(len(scenes)):
+        for t, (iw, ih) in enumerate(sizes):
             ty, tx = divmod(t, across)
-            tile = fb[ty * h : (ty + 1) * h, tx * w : (tx + 1) * w, :3]
-            images.append(_finite(tile))
+            images.append(_finite(fb[ty * h : ty * h + ih, tx * w : tx * w + iw, :3]))
         return images
 
     # ------------------------------------------------------------------ BRDF probe (tests)
@@ -190,6 +202,31 @@ class GlEngine:
         program = self._ctx.program(self._defines(probe=True))
         fb = self._ctx.draw(program, w, h, {"u_tile": (w, h), "u_tiles_x": 1, "u_ntiles": 1})
         return fb[..., 0].reshape(-1)[:count].reshape(shape)
+
+
+# Images whose tiles may share a draw: padded to the largest, a tile wastes at most this share
+# of its pixels; images up to SMALL_PX pixels always share (there per-draw overhead dominates).
+PAD_RATIO = 1.3
+SMALL_PX = 64 * 64
+
+
+def _size_classes(
+    idx: list[int], sizes: list[tuple[int, int]]
+) -> list[tuple[tuple[int, int], list[int]]]:
+    """Groups of scene indices (largest images first) and the tile size each group is drawn
+    with: the group's largest width and height. Empty images (0 px) get no draw."""
+    order = sorted((i for i in idx if min(sizes[i]) > 0), key=lambda i: -sizes[i][0] * sizes[i][1])
+    groups: list[tuple[tuple[int, int], list[int]]] = []
+    for i in order:
+        w, h = sizes[i]
+        if groups:
+            (tw, th), members = groups[-1]
+            area = tw * th
+            if area <= SMALL_PX or area <= PAD_RATIO * w * h:
+                groups[-1] = ((max(tw, w), max(th, h)), [*members, i])
+                continue
+        groups.append(((w, h), [i]))
+    return groups
 
 
 def _finite(img: np.ndarray) -> np.ndarray:

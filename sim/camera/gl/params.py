@@ -9,6 +9,7 @@ Layout of a tile's row (texel: x, y, z, w), mirrored in camera.frag's main():
   8 pattern cols, rows, emitter, half side [mm]  9 explicit centres count, their row, depth,
  10 crack width, light angle [rad], crack taper     irradiance
  11 the pattern's mean RGB (its summed-area table holds value - mean)
+ 12 image width, height [px] (the tile may be larger: padding is left black)
 """
 
 from __future__ import annotations
@@ -20,9 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.camera import plate
+from sim.camera.quality import Quality
 from sim.camera.scene import Lighting, Scene
 
-N_TEXELS = 12
+N_TEXELS = 13
 KIND_CODES = {"none": 0, "crater": 1, "crack": 2, "colour": 3}
 EMITTER_CODES = {"projector": 0, "screen": 1}
 
@@ -45,6 +47,22 @@ def pattern_shape(lighting: Lighting, side_mm: float) -> tuple[int, int]:
 def pattern_rgb(lighting: Lighting, side_mm: float) -> np.ndarray:
     cols, rows = pattern_shape(lighting, side_mm)
     return plate.pattern_values(lighting.kind, lighting.levels, lighting.colour, cols, rows)
+
+
+def max_footprint_regions(scene: Scene, quality: Quality) -> float:
+    """The widest sub-sample footprint on the plate over the image, in pattern regions (the
+    image's corners bound it: the footprint grows with the distance along the ray)."""
+    cam = plate.camera(scene)
+    w, h = cam.width_px, cam.height_px
+    u = np.array([0.5, w - 0.5, 0.5, w - 0.5, w / 2]) - w / 2
+    v = h / 2 - np.array([0.5, 0.5, h - 0.5, h - 0.5, h / 2])
+    d = cam.forward + (u[:, None] * cam.right + v[:, None] * cam.up) / cam.focal_px
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    d = d[d[:, 2] < -1e-9]
+    if len(d) == 0:
+        return 0.0
+    wx, wy = plate.footprint_mm(scene, d, quality.supersample)
+    return float(max(wx.max(), wy.max()) / scene.lighting.rog_mm)
 
 
 def summed_area(values: np.ndarray) -> np.ndarray:
@@ -114,5 +132,6 @@ def pack(scenes: list[Scene]) -> Packed:
             [count, t, plate.DEPTH_MM, s.irradiance],
             [plate.CRACK_WIDTH_MM, math.radians(s.light_deg), plate.CRACK_TAPER_MM, 0.0],
             [*tables[layer][2], 0.0],
+            [cam.width_px, cam.height_px, 0.0, 0.0],
         ]
     return Packed(params, pattern, sat, positions)

@@ -7,7 +7,8 @@
 // from the RGBA32F texture u_params (layout: sim/camera/gl/params.py).
 //
 // Compile-time constants (pyrender program-cache defines): SS_N (supersampling per axis),
-// LOBE_N (screen lobe samples), MARCH_STEPS (height-field march), PREFILTER_ON, G_SMITH,
+// LOBE_N (screen lobe samples), MARCH_STEPS and MARCH_STEP_MM (height-field marches),
+// PREFILTER_ON, G_SMITH, EMITTER_SCREEN and FULL_PATH (program variants per scene),
 // BRDF_PROBE (test mode: shade given (N, L, V) per pixel instead of a scene).
 
 #include "brdf.glsl"
@@ -212,6 +213,10 @@ void main()
     int t = tile.y * u_tiles_x + tile.x;
     if (t >= u_ntiles || tile.x >= u_tiles_x) { frag = vec4(0.0); return; }
     ivec2 px = fc - tile * u_tile;  // (col, row); row 0 is the image's top after read-back
+#ifndef BRDF_PROBE
+    ivec2 image = ivec2(P(t, 12).xy);
+    if (px.x >= image.x || px.y >= image.y) { frag = vec4(0.0); return; }  // tile padding
+#endif
 
     vec4 p5 = P(t, 5), p6 = P(t, 6), p7 = P(t, 7), p8 = P(t, 8), p9 = P(t, 9);
     Mat mt = Mat(p5.x, p5.y, p5.z, p5.w, p6.x, p6.y);

@@ -91,52 +91,64 @@ float run_length(vec3 d, float vertical, Defect df)
     return min(side, down);
 }
 
-// Uniform steps of about MARCH_STEP_MM over a run (small against the crack's 0.1 mm width),
-// at least 8 and at most MARCH_STEPS, as sim.camera.plate's march.
-int march_steps(float run)
+// An upper bound of |grad h| (1.02 x the profile's steepest slope): how fast the gap between a
+// ray and the surface can close, which lets the march take the largest steps that cannot jump
+// over the surface.
+float max_slope(Defect df)
 {
-    return clamp(int(ceil(run / MARCH_STEP_MM)), 8, MARCH_STEPS);
+    if (df.kind == KIND_CRATER) return 1.02 * df.depth * PI / df.size;
+    float across = df.depth * PI / df.width;
+    float along = df.taper > 0.0 ? df.depth * PI / (2.0 * df.taper) : 0.0;
+    return 1.02 * sqrt(across * across + along * along);
 }
 
-// First hit of the ray o + t d (o on z = 0, d.z < 0) with the height field, by a uniform march
-// over the run length and a bisection of the bracketing step. Returns the hit point.
+// First hit of the ray o + t d (o on z = 0 inside a defect, d.z < 0) with the height field:
+// steps of (gap / closing speed), the largest that cannot cross the surface (a height field of
+// bounded slope), so the first crossing is found as a uniform march + bisection would find it
+// (sim.camera.plate.march_view_rays), in a handful of steps instead of hundreds; the hit is on
+// the surface to 1e-6 mm. (No fixed-count refinement loop: llvmpipe runs such loops for every
+// pixel of a SIMD block, inside a defect or not, where a loop with an exit costs one pass.)
 vec3 march_height(vec3 o, vec3 d, Defect df, float plate)
 {
     bool dummy;
     float tmax = run_length(d, df.depth, df);
-    float t0 = 0.0;
-    float t1 = tmax;
-    int steps = march_steps(tmax);
-    for (int i = 1; i <= steps; ++i) {
-        float t = tmax * float(i) / float(steps);
+    float speed = -d.z + max_slope(df) * length(d.xy);
+    float t = 0.0;
+    for (int i = 0; i < MARCH_STEPS; ++i) {
         vec3 q = o + t * d;
-        if (q.z <= height_grad(q.xy, df, plate, dummy).x) { t1 = t; break; }
-        t0 = t;
+        float gap = q.z - height_grad(q.xy, df, plate, dummy).x;
+        if (gap <= 1e-6) break;
+        t = min(t + gap / speed, tmax);
+        if (t >= tmax) break;
     }
-    for (int i = 0; i < 16; ++i) {
-        float t = 0.5 * (t0 + t1);
-        vec3 q = o + t * d;
-        if (q.z <= height_grad(q.xy, df, plate, dummy).x) t1 = t; else t0 = t;
-    }
-    return o + t1 * d;
+    return o + t * d;
 }
 
 // Whether the relief blocks the collimated light (direction l) from surface point x (x.z < 0):
-// any march step along l, until back at z = 0, below the surface. The reference starts 1e-7 mm
-// off the surface and allows 1e-6 mm; in float32 a point 6 mm off centre carries ~5e-7 mm of
-// rounding (times the slope in h), so here the point is put back on the surface, the start is
-// 1e-5 mm along l and the tolerance 1e-5 mm (0.01 um: geometrically the same test).
+// some point of the light ray, until it is back at z = 0, lies below the surface (the
+// reference, sim.camera.plate.shadowed, checks uniform steps). A light steeper than the
+// steepest slope can never be blocked. Otherwise the ray advances by the gap over the fastest
+// rate the surface can rise towards it (steps that cannot skip a blocking wall); blocked when
+// the gap goes below -1e-5 mm. The reference starts 1e-7 mm off the surface and allows 1e-6 mm;
+// in float32 a point 6 mm off centre carries ~5e-7 mm of rounding (times the slope in h), so
+// here the point is put back on the surface, the start is 1e-5 mm along l and the tolerance
+// 1e-5 mm (0.01 um: geometrically the same test).
 bool shadowed(vec3 x, vec3 l, Defect df, float plate)
 {
     if (x.z >= -1e-9) return false;
+    float slope = max_slope(df);
+    float rise = slope * length(l.xy) - l.z;  // fastest the gap can close per unit length
+    if (rise <= 0.0) return false;
     bool dummy;
     x.z = height_grad(x.xy, df, plate, dummy).x;
     float tmax = run_length(l, -x.z, df);
-    vec3 o = x + 1e-5 * l;
-    int steps = march_steps(tmax);
-    for (int i = 1; i <= steps; ++i) {
-        vec3 q = o + (tmax * float(i) / float(steps)) * l;
-        if (q.z - height_grad(q.xy, df, plate, dummy).x < -1e-5) return true;
+    float step_min = 0.25 * MARCH_STEP_MM;
+    float t = 1e-5;
+    for (int i = 0; i < MARCH_STEPS && t < tmax; ++i) {
+        vec3 q = x + t * l;
+        float gap = q.z - height_grad(q.xy, df, plate, dummy).x;
+        if (gap < -1e-5) return true;
+        t += max(gap / rise, step_min);
     }
     return false;
 }

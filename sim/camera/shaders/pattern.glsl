@@ -48,33 +48,34 @@ vec3 sat_at(vec2 c, Pattern pt)
 }
 
 // Mean of the pattern over the box centre +- half [mm], clipped to the pattern (the edge regions
-// extend beyond it, as sim.camera.plate.PlatePattern). A box within one region's size on both
-// axes overlaps at most 2 x 2 regions and is summed from their overlaps directly (branch-free:
-// the common case from 2 px/mm up); larger boxes use the summed-area table, which holds sums of
-// (value - layer mean) so its four-corner difference loses little in float32.
+// extend beyond it, as sim.camera.plate.PlatePattern; a box wholly outside keeps a sliver at
+// the edge). Two programs, chosen per scene (gl_engine._variant), never a runtime branch:
+// llvmpipe executes both sides of a branch for every SIMD block, and the table's 16 fetches
+// would then cost every pixel.
+// - default: the scene's boxes are at most one region wide on both axes, so a box overlaps at
+//   most 2 x 2 regions, summed from their overlaps directly (exact, no cancellation);
+// - BOX_SAT: the summed-area table (bilinear between corners: the exact integral), which holds
+//   sums of (value - layer mean) so the four-corner difference loses little in float32.
 vec3 pattern_box(vec2 centre, vec2 half_mm, Pattern pt)
 {
     vec2 lim = vec2(float(pt.cols), float(pt.rows));
-    vec2 lo = region_coords(centre - vec2(half_mm.x, -half_mm.y), pt);  // top-left
-    vec2 hi = region_coords(centre + vec2(half_mm.x, -half_mm.y), pt);  // bottom-right
-    vec2 a = clamp(lo, vec2(0.0), lim);
-    vec2 b = clamp(hi, vec2(0.0), lim);
+    vec2 a = region_coords(centre - vec2(half_mm.x, -half_mm.y), pt);  // top-left
+    vec2 b = region_coords(centre + vec2(half_mm.x, -half_mm.y), pt);  // bottom-right
+    a = clamp(a, vec2(0.0), lim - 1e-3);
+    b = max(clamp(b, vec2(0.0), lim), a + 1e-3);
     vec2 ext = b - a;
-    if (ext.x < 1e-4 || ext.y < 1e-4) {
-        vec2 mid = clamp(0.5 * (lo + hi), vec2(1e-4), lim - 1e-4);
-        return region_value(ivec2(floor(mid)), pt);
-    }
-    if (ext.x <= 1.0 && ext.y <= 1.0) {
-        ivec2 i0 = ivec2(floor(a));
-        vec2 split = min(vec2(i0) + 1.0, b);
-        vec2 w0 = split - a;
-        vec2 w1 = max(b - split, vec2(0.0));
-        vec3 acc = w0.x * w0.y * region_value(i0, pt)
-                 + w1.x * w0.y * region_value(i0 + ivec2(1, 0), pt)
-                 + w0.x * w1.y * region_value(i0 + ivec2(0, 1), pt)
-                 + w1.x * w1.y * region_value(i0 + ivec2(1, 1), pt);
-        return acc / (ext.x * ext.y);
-    }
+#ifdef BOX_SAT
     vec3 s = sat_at(b, pt) - sat_at(vec2(a.x, b.y), pt) - sat_at(vec2(b.x, a.y), pt) + sat_at(a, pt);
     return max(pt.mean + s / (ext.x * ext.y), vec3(0.0));
+#else
+    ivec2 i0 = ivec2(floor(a));
+    vec2 split = min(vec2(i0) + 1.0, b);
+    vec2 w0 = split - a;
+    vec2 w1 = max(b - split, vec2(0.0));
+    vec3 acc = w0.x * w0.y * region_value(i0, pt)
+             + w1.x * w0.y * region_value(i0 + ivec2(1, 0), pt)
+             + w0.x * w1.y * region_value(i0 + ivec2(0, 1), pt)
+             + w1.x * w1.y * region_value(i0 + ivec2(1, 1), pt);
+    return acc / (ext.x * ext.y);
+#endif
 }
