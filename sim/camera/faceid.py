@@ -14,6 +14,7 @@ colours; the check word makes such mixtures decode as "no face" (-1) instead of 
 from __future__ import annotations
 
 import os
+import warnings
 from typing import Any
 
 import numpy as np
@@ -101,7 +102,10 @@ class FaceIdRenderer:
             self._open()
         self._scene.set_pose(self._camera_node, np.asarray(camera_to_part, float) @ _GL_FROM_CV)
         flags = pyrender.RenderFlags.FLAT | pyrender.RenderFlags.SKIP_CULL_FACES
-        rgb, _depth = self._renderer.render(self._scene, flags=flags)
+        with warnings.catch_warnings():
+            # PyOpenGL 3.1.0 converts 8-bit read-backs with numpy's deprecated tostring()
+            warnings.filterwarnings("ignore", r"tostring\(\) is deprecated", DeprecationWarning)
+            rgb, _depth = self._renderer.render(self._scene, flags=flags)
         return decode_ids(np.asarray(rgb)[..., :3], len(self.mesh.faces))
 
     def close(self) -> None:

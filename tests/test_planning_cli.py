@@ -1,0 +1,81 @@
+"""`cell plan` end to end on a small part with a fixture study CSV (made-up rates, tests only)."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+import trimesh
+from planning_fixtures import write_fixture_csv
+
+from cell.cli import main
+from cell.recipe.schema import load_recipe
+
+
+@pytest.fixture(scope="module")
+def small_part(tmp_path_factory):
+    """A 40 mm square block with a pyramid on top: flat, tilted and vertical faces."""
+    d = tmp_path_factory.mktemp("part")
+    block = trimesh.creation.box(extents=(40.0, 40.0, 4.0))
+    block.apply_translation((0, 0, 2.0))
+    roof = trimesh.Trimesh(
+        [[-20, -20, 4], [20, -20, 4], [20, 20, 4], [-20, 20, 4], [0, 0, 14]],
+        [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]],
+    )
+    mesh = trimesh.util.concatenate([block, roof]).subdivide().subdivide()
+    path = d / "block.stl"
+    mesh.export(path)
+    return path
+
+
+def _plan(capsys, part, csv, out, *extra):
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    args = ["plan", str(part), "--study", str(csv), "--out", str(out), "--step-deg", "20"]
+    args += ["--time-limit-s", "20", "--no-robot", *extra]
+    assert main(args) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    return json.loads(lines[-1])
+
+
+def test_plan_end_to_end_and_deterministic(tmp_path, capsys, small_part):
+    csv = write_fixture_csv(tmp_path / "success.csv")
+    out = tmp_path / "recipes" / "block.yaml"
+    res = _plan(capsys, small_part, csv, out)
+    for key in ("captures", "coverage_pct", "optimum_captures", "greedy_captures", "seconds"):
+        assert key in res
+    assert res["optimum_proven"]
+    assert res["optimum_captures"] <= res["captures"] <= res["optimum_captures"] + 1
+    assert res["captures"] <= res["greedy_captures"]
+    assert res["coverage_pct"] >= min(99.9, res["reachable_pct"]) - 1e-6
+    # the face-id renders confirm what the planner claims
+    assert res["render_confirmed_pct"] > 99.0
+    recipe = load_recipe(out)
+    assert len(recipe.captures) == res["captures"]
+    assert recipe.pattern.kind == "interlaced-xy" and recipe.pattern.rog_mm == 0.1
+    assert all(c.roi is not None and c.roi.fits(2448, 2048) for c in recipe.captures)
+    for suffix in (".plan.md", ".plan.csv", ".plan.png"):
+        assert (out.parent / f"block{suffix}").stat().st_size > 0
+    table = (out.parent / "block.plan.csv").read_text().splitlines()
+    assert len(table) == res["captures"] + 1
+    assert "accumulated_pct" in table[0]
+    first = out.read_text()
+    again = _plan(capsys, small_part, csv, out, "--no-verify")
+    assert out.read_text() == first
+    assert again["captures"] == res["captures"]
+
+
+def test_plan_reference_needs_more_captures_and_errors_are_clear(tmp_path, capsys, small_part):
+    csv = write_fixture_csv(tmp_path / "success.csv")
+    ixy = _plan(capsys, small_part, csv, tmp_path / "a.yaml", "--no-verify")
+    ref = _plan(
+        capsys, small_part, csv, tmp_path / "b.yaml", "--pattern", "reference", "--no-verify"
+    )
+    assert ref["captures"] >= ixy["captures"]  # the fixture's reference window is narrower
+    assert (
+        main(["plan", str(small_part), "--study", str(tmp_path / "none.csv"), "--out", "x.yaml"])
+        == 2
+    )
+    assert main(["plan", str(small_part), "--study", str(csv), "--out", str(tmp_path / "c.yaml"),
+                 "--material", "dielectric"]) == 2  # fmt: skip
+    assert "no rows" in capsys.readouterr().err
