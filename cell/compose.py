@@ -198,10 +198,13 @@ async def build_cell(
 
 
 def planner_geometry() -> dict[str, Any]:
-    """The cell's camera geometry for the planner, in mm (the robot twin's CellLayout)."""
+    """The cell's camera geometry for the planner, in mm: the standoff from the robot twin's
+    CellLayout, the projector's place on the tool from the camera twin's default mount."""
+    from sim.camera.twin_wiring import DEFAULT_PROJECTOR_OFFSET
     from sim.robot.layout import DEFAULT_LAYOUT
 
-    return {"standoff_mm": DEFAULT_LAYOUT.standoff_m * 1000.0}
+    offset = tuple(float(v) for v in DEFAULT_PROJECTOR_OFFSET[:3, 3])
+    return {"standoff_mm": DEFAULT_LAYOUT.standoff_m * 1000.0, "projector_offset_mm": offset}
 
 
 def planner_pose_fn() -> Any:

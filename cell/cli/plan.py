@@ -87,7 +87,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"cell plan: {exc}", file=sys.stderr)
         return 2
     geometry = compose.planner_geometry()
-    rig = Rig(standoff_mm=geometry["standoff_mm"], px_per_mm=args.px_per_mm)
+    rig = Rig(
+        standoff_mm=geometry["standoff_mm"],
+        px_per_mm=args.px_per_mm,
+        projector_offset_mm=geometry["projector_offset_mm"],
+    )
     pose_fn = compose.planner_pose_fn()
     if args.no_robot:
         reach_fn, travel_fn = None, angular_proxy(pose_fn, rig.standoff_mm)
