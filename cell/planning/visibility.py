@@ -51,7 +51,7 @@ class Rig:
     standoff_mm: float = 300.0
     px_per_mm: float = 15.0
     sensor_px: tuple[int, int] = (2448, 2048)  # width, height (a 5 MP inspection camera)
-    projector_offset_mm: tuple[float, float, float] = (60.0, 0.0, 0.0)  # camera frame (twin default)
+    projector_offset_mm: tuple[float, float, float] = (60.0, 0.0, 0.0)  # camera frame
     roi_margin_px: int = 8
     roi_align_px: int = 8
 
