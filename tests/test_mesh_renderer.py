@@ -239,3 +239,50 @@ def test_smith_g_and_point_sampling_match_reference():
     assert_close(img, NumpyMeshRenderer(point).render(scene))
     v_cavity = NumpyMeshRenderer(point).render(scene.with_(g="v-cavity"))
     assert not np.allclose(img, v_cavity, rtol=1e-3)  # the define took effect
+
+
+@pytest.mark.parametrize(
+    ("material", "kind", "view", "light", "tol"),
+    [
+        ("metal", "none", 30, 30, 1e-3),
+        ("dielectric", "none", 20, 50, 1e-3),
+        ("dielectric", "colour", 10, 30, 1e-3),
+        ("metal", "crack", 25, 25, 1e-3),
+        # the plate engine takes its parallax path here; the mesh twin has normals only
+        ("metal", "crater", 30, 30, 1e-2),
+    ],
+)
+def test_plate_agrees_with_the_study_plate_engine(gl, material, kind, view, light, tol):
+    """The cell twin on a (thin) plate under a distant projector is the study's plate scene:
+    same camera, same irradiance and exposure, same BRDF and defects."""
+    from sim.camera import plate
+    from sim.camera.numpy_engine import NumpyEngine
+    from sim.camera.scene import MATERIALS, Defects, Lighting, Scene
+
+    study = Scene(
+        material=MATERIALS[material],
+        lighting=Lighting(kind="reference", rog_mm=0.3, levels=1),
+        defects=Defects(kind=kind),
+        view_deg=view,
+        light_deg=light,
+        px_per_mm=5.0,
+    )
+    ref = NumpyEngine(quality="standard").render(study)
+    cam = plate.camera(study)
+    w, h = cam.width_px, cam.height_px
+    far = 1e5  # a projector this far is collimated over the plate to 6e-5 rad
+    centres = study.defects.centres_mm(study.plate_mm) if kind != "none" else []
+    part = plate_part(
+        material, thickness_mm=1e-3, defects=[plate_defect(kind, x, y) for x, y in centres]
+    )
+    scene = MeshScene(
+        part,
+        Intrinsics(w, h, cam.focal_px, w / 2, h / 2),
+        look_at(cam.origin_mm, (0, 0, 0)),
+        Projector(look_at(_in_plane(light, +1, far), (0, 0, 0)), uniform_image(32, 32), far / 20),
+        exposure=study.exposure,
+        reference_mm=far,
+    )
+    img = gl["standard"].render(scene)
+    inner = (slice(2, h - 2), slice(2, w - 2))  # the plate's edge pixels see its 1 um side
+    assert_close(img[inner], ref[inner], rel_rmse=tol, frac=0.1)
