@@ -291,3 +291,28 @@ def test_tcp_pose_in_the_part_frame():
     np.testing.assert_allclose(pose[:3, 2], (0.0, 0.0, -1.0), atol=1e-9)  # optical axis down
     yawed = tcp_in_part_mm((0.1, -0.45, 0.36, math.pi, 0.0, 0.0), (0.0, -0.45, 0.06), math.pi / 2)
     np.testing.assert_allclose(yawed[:3, 3], (0.0, -100.0, 300.0), atol=1e-9)
+
+
+async def test_screen_firmware_framebuffer_drives_the_image():
+    """The pattern source wired as the composition root does: the screen twin's framebuffer."""
+    from cell.hal import PatternSpec
+    from cell.protocols.pattern_screen import format_pattern
+    from sim.screen.firmware import ScreenFirmware
+
+    screen = ScreenFirmware(128, 128, clock=ManualClock())
+
+    async def from_screen() -> ProjectorView:
+        state = screen.display
+        return view_from_framebuffer(screen.framebuffer, state.brightness_pct, state.sequence)
+
+    src = Sources()
+    camera = make_camera(src, ideal=True)
+    camera._pattern_source = from_screen
+    async with camera:
+        line = format_pattern(PatternSpec("interlaced-xy", 8, 30, True)) + "\n"
+        assert screen.feed(line.encode()).startswith(b"OK")
+        lit = await camera.capture()
+        assert screen.feed(b"BLANK\n").startswith(b"OK")
+        dark = await camera.capture()
+    assert lit.image.max() > 10 and dark.image.max() == 0
+    assert dark.metadata["display_sequence"] > lit.metadata["display_sequence"]
