@@ -86,7 +86,8 @@ void frame(vec3 n, out vec3 t, out vec3 b)
 // Radiance reaching x from direction w (unit, towards the screen): irradiance x value / pi on
 // the screen, 0 off it. With PREFILTER_ON the look-up is the pattern's mean over the sample's
 // share of the screen, a square of area t^2 / (cos_screen K pdf) (pdf: the direction's density,
-// K samples), as numpy_engine._screen_radiance.
+// K samples), as numpy_engine._screen_radiance. (A mip-chain look-up is 2.5x faster
+// but biases the image by ~2% against the reference's exact box: not used.)
 vec3 screen_radiance(vec3 x, vec3 w, float pdf, Light lt, Pattern pt)
 {
     float c = dot(w, lt.dir);
