@@ -206,6 +206,23 @@ def plan_chunks(
 # ----------------------------------------------------------------------------- the run
 
 
+def _source_version() -> str:
+    """The tree's commit, with ``-dirty`` when files differ from it (what rendered the rows)."""
+    import subprocess
+
+    try:
+        return subprocess.run(
+            ["git", "describe", "--always", "--dirty"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
 def _machine() -> dict[str, Any]:
     return {
         "host": platform.node(),
@@ -297,6 +314,7 @@ def run_study(
             "images_planned": images,
             "complete": written == rows_todo,
             "machine": _machine(),
+            "source": _source_version(),
         }
         with (out_dir / RUNS_NAME).open("a") as f:
             f.write(json.dumps(record) + "\n")
