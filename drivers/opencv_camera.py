@@ -312,7 +312,8 @@ class OpenCvCamera(DeviceBase):
                         await self.clock.sleep(min(RETRY_PAUSE_S, max(0.0, left)))
                         continue
                     except TimeoutError:
-                        link_error = link_error or "reopening took the rest of the timeout"
+                        if not silent:  # else the camera was silent, and that is the news
+                            link_error = link_error or "reopening took the rest of the timeout"
                         break
                 began_s = time.monotonic()
                 try:
