@@ -40,6 +40,10 @@ log = logging.getLogger(__name__)
 STREAM_FAULTS = ("no_frames", "black", "saturated", "stale", "late", "disconnect")
 _SENSOR_FAULTS = ("black", "saturated")  # the twin's own read-out faults
 _MAX_HEADER_LINES = 64
+_SAMPLING = {
+    "444": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444,
+    "420": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420,
+}
 
 
 @dataclass(frozen=True)
@@ -63,8 +67,12 @@ class EncodedFrame:
         return head.encode("ascii") + self.jpeg + b"\r\n"
 
 
-def encode_frame(frame: Frame, generation: int, jpeg_quality: int) -> EncodedFrame:
-    """The twin's frame as a stamped JPEG (RGB as colour, mono as a grey JPEG)."""
+def encode_frame(
+    frame: Frame, generation: int, jpeg_quality: int, chroma: str = "444"
+) -> EncodedFrame:
+    """The twin's frame as a stamped JPEG (RGB as colour, mono as a grey JPEG). ``chroma``
+    "444" keeps full colour resolution (the default: the patterns' colour edges are the signal);
+    "420" halves it both ways, as most network cameras do."""
     image = frame.image
     if image.dtype != np.uint8:  # 12-bit never reaches here (refused); keep the top 8 bits
         image = (image >> 4).astype(np.uint8)
@@ -82,7 +90,9 @@ def encode_frame(frame: Frame, generation: int, jpeg_quality: int) -> EncodedFra
     stamped = P.stamp_image(image, stamp)
     if stamped.ndim == 3:
         stamped = cv2.cvtColor(stamped, cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(".jpg", stamped, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
+    sampling = _SAMPLING[chroma]
+    params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality), cv2.IMWRITE_JPEG_SAMPLING_FACTOR]
+    ok, buf = cv2.imencode(".jpg", stamped, [*params, sampling])
     if not ok:
         raise RuntimeError("JPEG encoding failed")
     return EncodedFrame(stamp, buf.tobytes())
@@ -117,6 +127,7 @@ class CameraStreamServer:
         control_port: int | None = 0,
         fps: float = 10.0,
         jpeg_quality: int = 90,
+        chroma: str = "444",
         clock: Clock | None = None,
         extra_handlers: Mapping[str, Handler] | None = None,
     ) -> None:
@@ -125,7 +136,10 @@ class CameraStreamServer:
         self.camera = camera
         self.clock: Clock = clock or getattr(camera, "clock", None) or MonotonicClock()
         self.fps = fps
+        if chroma not in _SAMPLING:
+            raise ValueError(f"chroma must be one of {sorted(_SAMPLING)}, got {chroma!r}")
         self.jpeg_quality = jpeg_quality
+        self.chroma = chroma
         self._host = host
         self._port = port
         self._control_port = control_port
@@ -214,7 +228,7 @@ class CameraStreamServer:
                         frame = await self.camera.capture(timeout_s=max(5.0, 10 * period))
                         generation = self.generation
                     encoded = await asyncio.to_thread(
-                        encode_frame, frame, generation, self.jpeg_quality
+                        encode_frame, frame, generation, self.jpeg_quality, self.chroma
                     )
                     self.last_error = None
                 except (DeviceError, RuntimeError, ValueError, OSError) as exc:
@@ -301,6 +315,7 @@ class CameraStreamServer:
             "pixel_formats": list(P.STREAM_FORMATS),
             "fps": self.fps,
             "jpeg_quality": self.jpeg_quality,
+            "chroma": self.chroma,
         }
 
     async def configure(self, settings: CameraSettings) -> CameraSettings:

@@ -43,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="sensor noise and placement seed")
     parser.add_argument("--fps", type=float, default=10.0, help="free-running frame rate limit")
     parser.add_argument("--jpeg-quality", type=int, default=90, help="JPEG quality 1..100")
+    parser.add_argument(
+        "--chroma", choices=("444", "420"), default="444", help="JPEG chroma subsampling"
+    )
     parser.add_argument("--exposure-us", type=float, default=10_000.0, help="initial exposure")
 
 
@@ -87,6 +90,7 @@ def build(args: argparse.Namespace) -> Any:
         control_port=args.control_port,
         fps=args.fps,
         jpeg_quality=args.jpeg_quality,
+        chroma=args.chroma,
         clock=clock,
     )
     server.sources = (pose, light)  # type: ignore[attr-defined]  # closed by _serve
