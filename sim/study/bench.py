@@ -6,8 +6,12 @@ Fixed scenes (both materials; bright-field, view = light = 30 deg, and off-specu
 light 60; 1 and 15 px/mm; projector and screen emitters; interlaced-xy 0.3 mm regions and 25
 craters, so pattern edges and defect slopes are both in the picture) are rendered by every
 preset of the fast engine (GL), the numpy reference where it is cheap, and Mitsuba at several
-sample counts. Each image is compared with a converged reference: Mitsuba at a high sample count
-with another seed. Mitsuba is the reference because it is independent of the fast engines (its
+sample counts. Each image is compared with a reference: the mean of two high-sample-count
+Mitsuba renders with seeds other than the measured ones (16384 spp on projector scenes, 2048 on
+screen scenes, where Mitsuba needs ~20 ms per sample per image here). The two renders' difference
+measures the reference's own noise, which is removed from each error in quadrature
+(``rel_rmse``; ``rel_rmse_raw`` keeps the plain figure), so a residual noise of the reference is
+not charged to the engine under test. Mitsuba is the reference because it is independent of the fast engines (its
 own sampling, texture and Fresnel code): measured against it, the fast engine's error includes
 its modelling shortcuts, not only its discretisation. Mitsuba renders Smith G and the defects as
 a normal map (the cheap path), so here the fast engines run with Smith G and the cheap path too;
@@ -85,18 +89,34 @@ class Config:
     emitters: tuple[str, ...] = ("projector", "screen")
 
 
-def configs(quick: bool) -> tuple[list[Config], Config]:
+def configs(quick: bool) -> tuple[list[Config], list[Config]]:
+    """The measured configurations and the reference renders (two seeds per emitter, averaged;
+    their difference measures the reference's own noise, see :func:`run_tradeoff`)."""
     # Smith G and the cheap (normal-map) path, as Mitsuba renders them: like for like.
     gl = {"g": "smith", "full_path": False}
     np_ = {"g": "smith", "path": "cheap"}
     fast = [Config("gl", p, {"quality": p, **gl}) for p in PRESETS]
-    numpy_ = [Config("numpy", p, {"quality": p, **np_}) for p in ("draft", "standard")]
-    numpy_.append(Config("numpy", "fine", {"quality": "fine", **np_}, ("projector",)))
-    spps = (16, 64, 256, 1024) if quick else (4, 16, 64, 256, 1024, 4096)
-    mitsuba = [Config("mitsuba", f"spp{n}", {"spp": n, "seed": 1}) for n in spps]
-    ref_spp = 4096 if quick else 16384
-    reference = Config("mitsuba", f"reference-spp{ref_spp}", {"spp": ref_spp, "seed": 7})
-    return [*fast, *numpy_, *mitsuba], reference
+    # Where the fast engine converges: 8 x 8 supersamples (projector only: cheap there).
+    fast.append(Config("gl", "ss8", {"quality": Quality("ss8", 8, True, 64), **gl}, ("projector",)))
+    # numpy only where it is cheap (its screen model costs seconds per image even at draft).
+    numpy_ = [Config("numpy", "draft", {"quality": "draft", **np_})]
+    numpy_ += [
+        Config("numpy", p, {"quality": p, **np_}, ("projector",)) for p in ("standard", "fine")
+    ]
+    # Mitsuba's screen scenes cost ~20 ms per sample per 180 x 160 image here: fewer counts.
+    spp_p = (16, 64, 256, 1024) if quick else (4, 16, 64, 256, 1024, 4096)
+    spp_s = (16, 64, 256) if quick else (16, 64, 256, 1024)
+    mitsuba = [Config("mitsuba", f"spp{n}", {"spp": n, "seed": 1}, ("projector",)) for n in spp_p]
+    mitsuba += [Config("mitsuba", f"spp{n}", {"spp": n, "seed": 1}, ("screen",)) for n in spp_s]
+    ref_p, ref_s = (4096, 1024) if quick else (16384, 2048)
+    refs = [
+        Config("mitsuba", f"ref{ref_p}-{seed}", {"spp": ref_p, "seed": seed}, ("projector",))
+        for seed in (7, 8)
+    ] + [
+        Config("mitsuba", f"ref{ref_s}-{seed}", {"spp": ref_s, "seed": seed}, ("screen",))
+        for seed in (7, 8)
+    ]
+    return [*fast, *numpy_, *mitsuba], refs
 
 
 # --------------------------------------------------------------------- measuring (subprocess)
@@ -118,17 +138,30 @@ def _timed(fn: Any, budget_s: float, most: int = 5) -> float:
     return statistics.median(times)
 
 
-def _mitsuba_render_only(engine: Any, scene: Scene, budget_s: float) -> float:
-    """Seconds of Mitsuba's render call alone on a scene loaded once (scene building, which a
-    user can amortise over many renders of one scene, left out: the comparison favours
-    Mitsuba). np.array forces Dr.Jit's lazy result."""
+def _mitsuba_render_only(engine: Any, scene: Scene, total_s: float, budget_s: float) -> float:
+    """Seconds of Mitsuba's render call alone, on a scene loaded once: scene building, which a
+    user can amortise over many renders of one scene, is left out, so the comparison favours
+    Mitsuba. Slow renders (> 2 s) are not repeated: their end-to-end time less the measured
+    build time. np.array forces Dr.Jit's lazy result."""
     from sim.camera.mitsuba_engine import _mitsuba
 
     mi, _ = _mitsuba(engine.variant)
+    t0 = time.perf_counter()
     loaded = mi.load_dict(engine.scene_dict(mi, scene))
-    run = lambda: np.array(mi.render(loaded, seed=engine.seed, spp=engine.spp))  # noqa: E731
+    build_s = time.perf_counter() - t0
+    if total_s > 2.0:
+        return max(total_s - build_s, 1e-6)
+
+    def run() -> None:
+        np.array(mi.render(loaded, seed=engine.seed, spp=engine.spp))
+
     run()
     return _timed(run, budget_s)
+
+
+def _warm_up(engine: Any, scene: Scene) -> None:
+    """Compile shaders / JIT kernels on a 1 px/mm copy of the scene, outside any timing."""
+    engine.render(scene.with_(px_per_mm=1.0))
 
 
 def measure(
@@ -136,22 +169,31 @@ def measure(
 ) -> list[tuple[str, str, float, float, np.ndarray]]:
     """(scene, preset, seconds per render, seconds end to end, image) per config and scene.
 
-    Both times are medians after an untimed warm-up (shader compile, JIT, caches). For the fast
-    engines they are the same number: ``render()`` as a user calls it. For Mitsuba the first is
-    its render call on a loaded scene, the second ``render()`` with the scene building.
+    Times are medians of repeats (one when a render takes over ``budget_s``) after a warm-up on
+    a small copy of the scene. For the fast engines both are ``render()`` as a user calls it;
+    for Mitsuba the first leaves its scene building out (see :func:`_mitsuba_render_only`).
     """
     out = []
     for cfg in cfgs:
         engine = _build(cfg.engine, cfg.kwargs)
+        warmed: set[str] = set()
         for name, scene in scenes.items():
             if scene.emitter not in cfg.emitters:
                 continue
+            if timed and scene.emitter not in warmed:
+                _warm_up(engine, scene)
+                warmed.add(scene.emitter)
+            t0 = time.perf_counter()
             image = engine.render(scene)
-            t_total = t_render = math.nan
+            t_total = time.perf_counter() - t0
+            t_render = math.nan
             if timed:
-                slow = cfg.engine == "mitsuba"
-                t_total = _timed(partial(engine.render, scene), 0.0 if slow else budget_s)
-                t_render = _mitsuba_render_only(engine, scene, budget_s) if slow else t_total
+                if cfg.engine == "mitsuba":
+                    t_render = _mitsuba_render_only(engine, scene, t_total, budget_s)
+                else:
+                    if t_total < budget_s:
+                        t_total = _timed(partial(engine.render, scene), budget_s)
+                    t_render = t_total
             out.append((name, cfg.preset, t_render, t_total, image))
         close = getattr(engine, "close", None)
         if callable(close):
@@ -212,22 +254,46 @@ def _write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
 
 
+def _references(
+    refs: Sequence[Config], scenes: dict[str, Scene], out: Path
+) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """The averaged reference per scene and its noise variance per pixel-channel (from the
+    difference of its two seeds: Var(a - b) = 2 s^2, the mean's variance is s^2 / 2)."""
+    per_scene: dict[str, list[np.ndarray]] = {}
+    for name, _, _, _, img in _in_process(measure, refs, scenes, False):
+        per_scene.setdefault(name, []).append(img.astype(np.float64))
+    mean: dict[str, np.ndarray] = {}
+    var: dict[str, float] = {}
+    (out / "reference").mkdir(exist_ok=True)
+    for name, (a, b) in per_scene.items():
+        mean[name] = 0.5 * (a + b)
+        mask = tradeoff.part_mask(scenes[name])
+        var[name] = float(np.mean((a[mask] - b[mask]) ** 2)) / 4.0
+        np.save(out / "reference" / f"{name}.npy", mean[name].astype(np.float32))
+    return mean, var
+
+
 def run_tradeoff(
     out: Path, quick: bool, engines: Sequence[str] = ("gl", "numpy", "mitsuba")
 ) -> int:
     out.mkdir(parents=True, exist_ok=True)
     scenes = bench_scenes(quick)
-    cfgs, reference = configs(quick)
+    cfgs, ref_cfgs = configs(quick)
     log = sys.stderr
-    print(f"tradeoff: reference {reference.preset} on {len(scenes)} scenes", file=log)
-    refs = {name: img for name, _, _, _, img in _in_process(measure, [reference], scenes, False)}
+    print(f"tradeoff: references {[c.preset for c in ref_cfgs]} on {len(scenes)} scenes", file=log)
+    t0 = time.perf_counter()
+    refs, ref_var = _references(ref_cfgs, scenes, out)
+    print(f"tradeoff: references took {time.perf_counter() - t0:.0f} s", file=log)
     rows: list[dict[str, Any]] = []
     for engine in engines:
         mine = [c for c in cfgs if c.engine == engine]
         print(f"tradeoff: {engine}: {[c.preset for c in mine]}", file=log)
         for name, preset, t, t_total, img in _in_process(measure, mine, scenes):
             mask = tradeoff.part_mask(scenes[name])
-            err = tradeoff.rel_rmse(img, refs[name], mask)
+            raw = tradeoff.rel_rmse(img, refs[name], mask)
+            ref_mean = float(refs[name][mask].mean())
+            noise = math.sqrt(ref_var[name]) / ref_mean
+            err = math.sqrt(max(raw**2 - noise**2, 0.0))
             rows.append(
                 {
                     "scene": name,
@@ -236,11 +302,14 @@ def run_tradeoff(
                     "time_s": t,
                     "total_s": t_total,
                     "rel_rmse": err,
+                    "rel_rmse_raw": raw,
+                    "ref_noise": noise,
                     "pixels": int(mask.sum()),
                 }
             )
             print(
-                f"  {name:34s} {engine:8s} {preset:10s} {t * 1e3:9.1f} ms  {100 * err:7.3f} %",
+                f"  {name:34s} {engine:8s} {preset:10s} {t * 1e3:9.1f} ms  {100 * err:7.3f} % "
+                f"(raw {100 * raw:.3f} %, reference noise {100 * noise:.3f} %)",
                 file=log,
             )
     _write_csv(out / "tradeoff.csv", rows)
@@ -273,7 +342,8 @@ def run_tradeoff(
     _write_csv(out / "success_vs_quality.csv", succ)
     from sim.study.tradeoff_report import markdown
 
-    (out / "tradeoff.md").write_text(markdown(rows, sp, succ, reference.preset, quick) + "\n")
+    ref_label = ", ".join(c.preset for c in ref_cfgs)
+    (out / "tradeoff.md").write_text(markdown(rows, sp, succ, ref_label, quick) + "\n")
     print((out / "tradeoff.md").read_text())
     return 0
 

@@ -158,12 +158,36 @@ def summary_markdown(rows: list[Row], runs: list[dict[str, Any]]) -> str:
     ]
     if runs:
         wall = sum(float(r["wall_s"]) for r in runs)
-        images = sum(int(r["images_planned"]) for r in runs if r.get("complete"))
         m = runs[-1]["machine"]
         out += [
-            f"Runs: {len(runs)}, total wall time {wall:.0f} s ({wall / 60:.1f} min) for "
-            f"{images} images in complete runs; machine {m['cpu']} with {m['cores']} cores, "
-            f"{runs[-1]['workers']} workers.",
+            f"Wall time {wall:.0f} s ({wall / 60:.1f} min) over {len(runs)} run(s) on "
+            f"{m['host']} ({m['cpu']}, {m['cores']} cores); runs (from runs.jsonl):",
+            "",
+            _table(
+                [
+                    "started",
+                    "engine/preset",
+                    "workers",
+                    "wall s",
+                    "rows written",
+                    "images",
+                    "complete",
+                    "source",
+                ],
+                [
+                    [
+                        str(r["started"]),
+                        f"{r['engine']}/{r['quality']}",
+                        str(r["workers"]),
+                        f"{float(r['wall_s']):.0f}",
+                        str(r["rows_written"]),
+                        str(r["images_planned"]),
+                        str(r["complete"]),
+                        str(r.get("source", "")),
+                    ]
+                    for r in runs
+                ],
+            ),
             "",
         ]
     defects = _ordered((r["defect"] for r in rows), STUDY_DEFECTS)

@@ -88,10 +88,12 @@ def markdown(
         "# Speed against accuracy of the camera engines",
         "",
         f"`cell bench tradeoff{' --quick' if quick else ''}`: {len({r['scene'] for r in rows})} "
-        f"scenes, reference Mitsuba {reference} (another seed than the measured sample counts). "
-        "rel RMSE: over the pixels wholly on the part, after a least-squares exposure match, "
-        "divided by the reference's mean (sim/study/tradeoff.py). Times are per image, median "
-        "of repeated renders after a warm-up, each engine alone in its own process.",
+        f"scenes; reference: the mean of the Mitsuba renders {reference} (seeds other than the "
+        "measured ones). rel RMSE: over the pixels wholly on the part, after a least-squares "
+        "exposure match, divided by the reference's mean (sim/study/tradeoff.py), with the "
+        "reference's own noise (from its two seeds) removed in quadrature; tradeoff.csv also has "
+        "the raw figure. Times are per image, median of repeated renders after a warm-up, each "
+        "engine alone in its own process; Mitsuba's leave its scene building out.",
         "",
     ]
     for em in ("projector", "screen"):
