@@ -25,7 +25,6 @@ import logging
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
-from urllib.parse import urlsplit
 
 import cv2
 import numpy as np
@@ -33,13 +32,15 @@ import numpy as np
 from cell.clock import Clock, MonotonicClock
 from cell.hal import Camera, CameraSettings, DeviceError, Frame, SettingRefused
 from cell.protocols import camera_stream as P
+from sim.camera.http_wire import jsonable as _jsonable
+from sim.camera.http_wire import read_request as _read_request
+from sim.camera.http_wire import respond as _respond
 from sim.control import ControlServer, Handler
 
 log = logging.getLogger(__name__)
 
 STREAM_FAULTS = ("no_frames", "black", "saturated", "stale", "late", "disconnect")
 _SENSOR_FAULTS = ("black", "saturated")  # the twin's own read-out faults
-_MAX_HEADER_LINES = 64
 _SAMPLING = {
     "444": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444,
     "420": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420,
@@ -455,48 +456,3 @@ class CameraStreamServer:
             "clear_faults": clear,
             "status": status,
         }
-
-
-# ------------------------------------------------------------------------------- HTTP helpers
-
-
-async def _read_request(reader: asyncio.StreamReader) -> tuple[str, str, bytes]:
-    line = (await reader.readline()).decode("latin-1").strip()
-    parts = line.split()
-    if len(parts) != 3 or not parts[2].startswith("HTTP/"):
-        raise ValueError(f"not an HTTP request line: {line!r}")
-    length = 0
-    for _ in range(_MAX_HEADER_LINES):
-        header = (await reader.readline()).decode("latin-1").strip()
-        if not header:
-            break
-        key, _, value = header.partition(":")
-        if key.strip().lower() == "content-length":
-            length = int(value.strip())
-    if not 0 <= length <= 1 << 16:
-        raise ValueError(f"request body of {length} bytes refused")
-    body = await reader.readexactly(length) if length else b""
-    return parts[0].upper(), urlsplit(parts[1]).path, body
-
-
-_REASONS = {200: "OK", 400: "Bad Request", 404: "Not Found", 409: "Conflict"}
-
-
-def _respond(writer: asyncio.StreamWriter, status: int, answer: dict[str, Any]) -> None:
-    body = json.dumps(answer).encode()
-    writer.write(
-        (
-            f"HTTP/1.1 {status} {_REASONS.get(status, 'Error')}\r\n"
-            "Content-Type: application/json\r\n"
-            f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n"
-        ).encode("ascii")
-        + body
-    )
-
-
-def _jsonable(value: Any) -> Any:
-    if hasattr(value, "__dataclass_fields__"):
-        return {k: getattr(value, k) for k in value.__dataclass_fields__}
-    if isinstance(value, float | int | str | bool) or value is None:
-        return value
-    return repr(value)
