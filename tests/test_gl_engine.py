@@ -328,3 +328,14 @@ def test_explicit_defect_positions_match_numpy_reference(gl_draft):
     golden = gl_draft.render(scene.with_(defects=Defects("none")))
     changed = np.abs(_dn(got) - _dn(golden)).max(axis=-1) > 0
     assert 0 < changed.sum() < 2 * 2 * math.pi * (0.3 * 6.0 + 1) ** 2  # two craters, no more
+
+
+def test_engine_recovers_when_another_renderer_terminates_egl():
+    import pyrender
+
+    scene = Scene(px_per_mm=1.0, view_deg=20, light_deg=20)
+    with GlEngine("draft") as eng:
+        first = eng.render(scene)
+        other = pyrender.OffscreenRenderer(1, 1)
+        other.delete()  # eglTerminate: every context of the process's display ends
+        assert np.array_equal(eng.render(scene), first)

@@ -170,8 +170,26 @@ class GlContext:
             self._textures[name] = gl.glGenTextures(1)
 
     def _make_current(self) -> None:
-        # several engines (contexts) may live in one process: each call makes its own current
-        self._offscreen._platform.make_current()
+        # several engines (contexts) may live in one process: each call makes its own current.
+        # If ours died (pyrender's delete() elsewhere in the process eglTerminates the display
+        # every context shares), drop its handles without GL calls and open a fresh one.
+        try:
+            self._offscreen._platform.make_current()
+        except Exception:
+            self._forget()
+            self.open()
+            self._offscreen._platform.make_current()
+
+    def _forget(self) -> None:
+        if self._offscreen is not None:
+            GlContext._live -= 1
+            self._offscreen._renderer = None
+            self._offscreen._platform = None
+        self._offscreen = None
+        self._cache = None
+        self._fbo = self._colour = self._vao = None
+        self._fbo_size = (0, 0)
+        self._textures = {}
 
     def program(self, defines: dict[str, Any]) -> Any:
         """Our program for these compile-time constants, compiled once per context."""
@@ -262,7 +280,11 @@ class GlContext:
     def close(self) -> None:
         if self._offscreen is None:
             return
-        self._offscreen._platform.make_current()
+        try:
+            self._offscreen._platform.make_current()
+        except Exception:  # the context is already gone (terminated elsewhere)
+            self._forget()
+            return
         if self._fbo is not None:
             gl.glDeleteFramebuffers(1, [self._fbo])
             gl.glDeleteTextures([self._colour])
