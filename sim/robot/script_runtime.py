@@ -205,7 +205,6 @@ class ControlLoop:
     async def _move_thread(
         self, moves: list[tuple[str, tuple[float, ...], float, float, int | None]]
     ) -> None:
-        self.progress(0)
         try:
             for kind, target, v, a, prog in moves:
                 if prog is not None:
@@ -223,6 +222,9 @@ class ControlLoop:
     ) -> None:
         self.stop_async_move()
         if asynchronous:
+            # "started" is written before the command is acknowledged, so a client polling
+            # the progress right after the call sees the operation running
+            self.progress(0)
             self.move_task = asyncio.create_task(self._move_thread(moves), name="move_thrd")
             return
         for kind, target, v, a, prog in moves:
