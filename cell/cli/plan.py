@@ -6,7 +6,7 @@
 PART is a mesh (STL, OBJ, PLY; mm, in the part frame) or a built-in part (``emblem``). Writes the
 recipe (schema cell-recipe/1), and next to it (or in --report-dir) NAME.plan.md and NAME.plan.csv
 (one row per capture: the paper's Table 5 columns) and NAME.plan.png (the part coloured by
-capture, uncovered faces in red). Prints as its last line one JSON object with captures,
+capture, uncovered faces in black). Prints as its last line one JSON object with captures,
 coverage_pct, optimum_captures, greedy_captures, seconds and more. The same inputs give the same
 outputs (unless the search's time limit cuts it, which the JSON reports as time_limit_hit).
 """
@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import sys
 import time
 import zlib
@@ -30,7 +31,7 @@ from cell.hal import PATTERN_KINDS
 from cell.planning.admissible import DEFAULT_CHI, pick_map, read_study_rows, success_maps
 from cell.planning.ordering import angular_proxy
 from cell.planning.parts import load_part
-from cell.planning.planner import Plan, PlanSettings, make_plan
+from cell.planning.planner import Plan, PlanSettings, make_plan, uncovered_reasons
 from cell.planning.report import coverage_png, table_csv, table_markdown
 from cell.planning.visibility import Rig
 from cell.recipe.schema import SCHEMA, load_recipe
@@ -112,10 +113,17 @@ def run(args: argparse.Namespace) -> int:
     report_dir = args.report_dir or args.out.parent
     stem = report_dir / name
     report_dir.mkdir(parents=True, exist_ok=True)
-    recipe = recipe_dict(plan, args, name, study, travel_is_robot=not args.no_robot)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(_yaml_text(recipe, plan))
-    load_recipe(args.out)  # what we wrote must be a valid recipe
+    wrote_recipe = False
+    if plan.order:
+        recipe = recipe_dict(plan, args, name, study, travel_is_robot=not args.no_robot)
+        _write_recipe(args.out, _yaml_text(recipe, plan))
+        wrote_recipe = True
+    else:
+        print(
+            f"cell plan: no viewpoint inspects any face at chi {args.threshold:g} with "
+            f"{smap.label}; no recipe written (the table and picture say why)",
+            file=sys.stderr,
+        )
     Path(f"{stem}.plan.md").write_text(_markdown(plan, name, study, verify))
     Path(f"{stem}.plan.csv").write_text(table_csv(plan.rows))
     labels = [f"{r.n}: yaw {r.yaw_deg:g}, pitch {r.pitch_deg:g}" for r in plan.rows]
@@ -125,9 +133,26 @@ def run(args: argparse.Namespace) -> int:
     )
     coverage_png(f"{stem}.plan.png", part, plan.owner, labels, title)
     summary = _summary(plan, verify, time.perf_counter() - t_start)
-    summary.update(recipe=str(args.out), table=f"{stem}.plan.md", picture=f"{stem}.plan.png")
+    summary.update(
+        recipe=str(args.out) if wrote_recipe else None,
+        table=f"{stem}.plan.md",
+        picture=f"{stem}.plan.png",
+    )
     print(json.dumps(summary, sort_keys=True), flush=True)
-    return 0
+    return 0 if wrote_recipe else 1
+
+
+def _write_recipe(out: Path, text: str) -> None:
+    """Write the recipe only once it validates, so a recipe folder never holds a bad one."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(text)
+    try:
+        load_recipe(tmp)
+    except Exception:
+        tmp.unlink()
+        raise
+    os.replace(tmp, out)
 
 
 def _verify(plan: Plan) -> dict[str, Any]:
@@ -184,6 +209,7 @@ def _summary(plan: Plan, verify: dict[str, Any] | None, seconds: float) -> dict[
         "tour_s": round(plan.tour_s, 3),
         "seconds": round(seconds, 2),
     }
+    out["not_inspected_mm2"] = {k: round(v, 3) for k, v in uncovered_reasons(plan).items()}
     if verify is not None:
         out["render_confirmed_pct"] = round(verify["confirmed_pct"], 4)
         out["render_coverage_pct"] = round(verify["render_coverage_pct"], 4)
@@ -210,7 +236,7 @@ def recipe_dict(
                 },
             }
         )
-    mesh = f"builtin:{args.part}" if plan.part.source.startswith("builtin:") else str(args.part)
+    mesh = _mesh_ref(plan.part.source, args.part, args.out)
     digest = hashlib.sha256(study.read_bytes()).hexdigest()[:16]
     return {
         "schema": SCHEMA,
@@ -246,6 +272,16 @@ def recipe_dict(
             "travel_model": "robot twin moveJ" if travel_is_robot else "angular proxy",
         },
     }
+
+
+def _mesh_ref(source: str, part: str, out: Path) -> str:
+    """The recipe's part.mesh: a path relative to the recipe; for a built-in part its committed
+    mesh under parts/ beside the recipe when there is one, else ``builtin:NAME``."""
+    base = out.resolve().parent
+    if source.startswith("builtin:"):
+        stored = base / "parts" / f"{part}.ply"
+        return "parts/" + stored.name if stored.is_file() else source
+    return os.path.relpath(Path(part).resolve(), base)
 
 
 def _yaml_text(recipe: dict[str, Any], plan: Plan) -> str:
@@ -286,5 +322,10 @@ def _markdown(plan: Plan, name: str, study: Path, verify: dict[str, Any] | None)
             f"in the renders ({verify['faces_not_confirmed']} face claims not confirmed); "
             f"coverage by the renders {verify['render_coverage_pct']:.2f}%"
         )
+    why = uncovered_reasons(plan)
+    lines.append(
+        "- not inspected, by the first condition failing from every reachable viewpoint: "
+        + ", ".join(f"{k.replace('_', ' ')} {v:,.1f} mm²" for k, v in why.items())
+    )
     lines += ["", table_markdown(plan.rows, p.total_area)]
     return "\n".join(lines)

@@ -160,3 +160,22 @@ def _rows(
         claimed.append(inspected)
         prev = k + 1
     return rows, owner, claimed
+
+
+def uncovered_reasons(plan: Plan) -> dict[str, float]:
+    """Area (mm^2) of the inspectable faces no capture inspects, by the first condition that
+    fails for them from every reachable candidate: never seen (front-facing, inside the field of
+    view and unoccluded), seen but never lit by the projector, lit but never admissible, or
+    admissible somewhere but left out by the target."""
+    v = plan.visibility
+    areas = plan.part.face_areas_mm2
+    left = plan.part.inspectable & (plan.owner < 0)
+    seen = (v.front & v.in_fov & v.visible).any(axis=0)
+    lit = (v.front & v.in_fov & v.visible & v.lit).any(axis=0)
+    adm = v.inspected.any(axis=0)
+    return {
+        "never_seen": float(areas[left & ~seen].sum()),
+        "seen_never_lit": float(areas[left & seen & ~lit].sum()),
+        "lit_never_admissible": float(areas[left & lit & ~adm].sum()),
+        "admissible_not_needed": float(areas[left & adm].sum()),
+    }

@@ -91,7 +91,7 @@ def _panel(
         if not part.inspectable[f]:
             base = np.array([0.8, 0.8, 0.8, 1.0])
         elif owner[f] < 0:
-            base = np.array([0.9, 0.0, 0.0, 1.0])
+            base = np.array([0.0, 0.0, 0.0, 1.0])
         else:
             base = np.array(colours(owner[f] % 20))
         fc[k] = [*(base[:3] * shade[k]), 1.0]
@@ -110,8 +110,9 @@ def coverage_png(
     labels: list[str],
     title: str,
 ) -> None:
+    # (capture colours cycle through tab20 after 20 captures)
     """The part coloured by the capture that first inspects each face (``owner``: index into
-    ``labels`` or -1); uncovered inspectable faces in red. A top view and an oblique view."""
+    ``labels`` or -1); uncovered inspectable faces in black. A top view and an oblique view."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -126,7 +127,7 @@ def coverage_png(
     _panel(axes[1], part, owner, oblique, np.array([0.0, 0.0, 1.0]), colours)
     axes[1].set_title("oblique: 50 deg from +z towards -y")
     handles = [Patch(color=colours(i % 20), label=lab) for i, lab in enumerate(labels)]
-    handles.append(Patch(color=(0.9, 0.0, 0.0), label="not inspected"))
+    handles.append(Patch(color=(0.0, 0.0, 0.0), label="not inspected"))
     fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 6), fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0.1, 1, 0.95))
