@@ -113,4 +113,3 @@ class HttpCameraControl:
                 best = ClockSync(remote - (t0 + t1) / 2, half)
         assert best is not None
         return best
-
