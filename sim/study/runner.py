@@ -348,7 +348,8 @@ def _run_on_dask(
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
+            # Its HTTP server always starts; a free loopback port, so two runs never collide.
+            dashboard_address="127.0.0.1:0",
         )
     client = Client(cluster if cluster is not None else scheduler)
     try:
