@@ -50,7 +50,9 @@ def test_interrupted_write_is_cut_off(tmp_path: Path) -> None:
     results.append_rows(p, [_row(0.0), _row(10.0)])
     with p.open("a") as f:
         f.write("metal,interlaced-xy,0.1,120,15.0,20.0,30")  # killed mid-line
-    rows = results.read_rows(p)
+    assert len(results.read_rows(p)) == 2  # a reader skips it and leaves the file alone
+    assert not p.read_text().endswith("\n")
+    rows = results.read_rows(p, repair=True)
     assert len(rows) == 2
     assert p.read_text().endswith("\n")
     results.append_rows(p, [_row(20.0)])

@@ -97,19 +97,29 @@ def _cut_unterminated_line(path: Path) -> None:
         f.truncate(data.rfind(b"\n") + 1)
 
 
-def read_rows(path: Path) -> list[dict[str, Any]]:
-    """The rows of a success.csv, typed, first occurrence of each key only; [] if absent."""
+def read_rows(path: Path, repair: bool = False) -> list[dict[str, Any]]:
+    """The rows of a success.csv, typed, first occurrence of each key only; [] if absent.
+
+    ``repair=True`` (the runner, the file's only writer, before it appends) cuts off an
+    unterminated last line; readers such as the report leave the file alone and skip it, so
+    they may read a table while a run is still appending to it.
+    """
     if not path.exists():
         return []
-    _cut_unterminated_line(path)
+    if repair:
+        _cut_unterminated_line(path)
     rows: list[dict[str, Any]] = []
     seen: set[RowKey] = set()
-    with path.open(newline="") as f:
+    text = path.read_text()
+    text = text[: text.rfind("\n") + 1]  # an unterminated last line is not a row (yet)
+    with io.StringIO(text, newline="") as f:
         reader = csv.DictReader(f)
         missing = set(COLUMNS) - set(reader.fieldnames or ())
         if reader.fieldnames and missing:
             raise ValueError(f"{path} is not a study table (missing columns {sorted(missing)})")
         for raw in reader:
+            if None in raw.values() or None in raw:
+                raise ValueError(f"{path}: a row with the wrong number of fields: {raw}")
             row = _typed(raw)
             key = row_key(row)
             if key not in seen:

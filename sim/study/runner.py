@@ -275,7 +275,7 @@ def run_study(
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / CSV_NAME
-    existing = results.read_rows(path)
+    existing = results.read_rows(path, repair=True)
     _check_table(existing, engine, quality, path)
     done = {results.row_key(r) for r in existing}
     todo = list(pending_cases(sweep.cases(), done))
