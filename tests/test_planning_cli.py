@@ -54,7 +54,7 @@ def test_plan_end_to_end_and_deterministic(tmp_path, capsys, small_part):
     assert len(recipe.captures) == res["captures"]
     assert recipe.pattern.kind == "interlaced-xy" and recipe.pattern.rog_mm == 0.1
     assert all(c.roi is not None and c.roi.fits(2448, 2048) for c in recipe.captures)
-    for suffix in (".plan.md", ".plan.csv", ".plan.png"):
+    for suffix in (".plan.md", ".plan.csv", ".plan.png", ".plan.map.png"):
         assert (out.parent / f"block{suffix}").stat().st_size > 0
     table = (out.parent / "block.plan.csv").read_text().splitlines()
     assert len(table) == res["captures"] + 1

@@ -5,8 +5,9 @@
 
 PART is a mesh (STL, OBJ, PLY; mm, in the part frame) or a built-in part (``emblem``). Writes the
 recipe (schema cell-recipe/1), and next to it (or in --report-dir) NAME.plan.md and NAME.plan.csv
-(one row per capture: the paper's Table 5 columns) and NAME.plan.png (the part coloured by
-capture, uncovered faces in black). Prints as its last line one JSON object with captures,
+(one row per capture: the paper's Table 5 columns), NAME.plan.png (the part coloured by
+capture, uncovered faces in black) and NAME.plan.map.png (the success map with the angles the
+faces meet). Prints as its last line one JSON object with captures,
 coverage_pct, optimum_captures, greedy_captures, seconds and more. The same inputs give the same
 outputs (unless the search's time limit cuts it, which the JSON reports as time_limit_hit).
 """
@@ -32,7 +33,7 @@ from cell.planning.admissible import DEFAULT_CHI, pick_map, read_study_rows, suc
 from cell.planning.ordering import angular_proxy
 from cell.planning.parts import load_part
 from cell.planning.planner import Plan, PlanSettings, make_plan, uncovered_reasons
-from cell.planning.report import coverage_png, table_csv, table_markdown
+from cell.planning.report import coverage_png, success_map_png, table_csv, table_markdown
 from cell.planning.visibility import Rig
 from cell.recipe.schema import SCHEMA, load_recipe
 
@@ -132,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
         f"{len(plan.order)} captures, {plan.coverage_pct:.2f}% inspected"
     )
     coverage_png(f"{stem}.plan.png", part, plan.owner, labels, title)
+    _map_png(plan, f"{stem}.plan.map.png", args.px_per_mm)
     summary = _summary(plan, verify, time.perf_counter() - t_start)
     summary.update(
         recipe=str(args.out) if wrote_recipe else None,
@@ -153,6 +155,21 @@ def _write_recipe(out: Path, text: str) -> None:
         tmp.unlink()
         raise
     os.replace(tmp, out)
+
+
+def _map_png(plan: Plan, path: str, scale: float) -> None:
+    """The success map at the recipe's scale (interpolated like the planner does) and the
+    (view, light) pairs of every front-facing, visible, lit face from every candidate."""
+    m = plan.success
+    v, li = np.meshgrid(m.view_deg, m.light_deg, indexing="ij")
+    rate = m.success(np.full(v.shape, scale), v, li)
+    vis = plan.visibility
+    ok = vis.front & vis.in_fov & vis.visible & vis.lit
+    pairs = np.column_stack([vis.view_deg[ok], vis.light_deg[ok]])
+    if len(pairs) > 200_000:  # enough to show where they fall
+        pairs = pairs[:: len(pairs) // 200_000]
+    title = f"{m.label}, {scale:g} px/mm; red: faces' (view, light); white: chi"
+    success_map_png(path, rate, m.view_deg, m.light_deg, pairs, plan.settings.chi, title)
 
 
 def _verify(plan: Plan) -> dict[str, Any]:

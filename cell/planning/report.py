@@ -134,3 +134,46 @@ def coverage_png(
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, metadata={"Software": None})
     plt.close(fig)
+
+
+def success_map_png(
+    path: str | Path,
+    rate: np.ndarray,
+    view_deg: np.ndarray,
+    light_deg: np.ndarray,
+    pairs: np.ndarray,
+    chi: float,
+    title: str,
+) -> None:
+    """The study's success rate over (viewing, lighting) angle at one scale, with the pairs the
+    part's faces meet from the candidate viewpoints on top (so a recipe author sees which part
+    of the map the cell's geometry can use) and the chi contour."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=110)
+    im = ax.imshow(
+        rate.T,
+        origin="lower",
+        extent=(view_deg[0] - 5, view_deg[-1] + 5, light_deg[0] - 5, light_deg[-1] + 5),
+        vmin=0,
+        vmax=1,
+        cmap="viridis",
+        aspect="auto",
+    )
+    if len(view_deg) > 1 and len(light_deg) > 1:
+        ax.contour(view_deg, light_deg, rate.T, levels=[chi], colors="w", linewidths=1.5)
+    if len(pairs):
+        ax.scatter(pairs[:, 0], pairs[:, 1], s=1, c="r", alpha=0.05, linewidths=0)
+    ax.set_xlabel("viewing angle (deg)")
+    ax.set_ylabel("lighting angle (deg)")
+    ax.set_xlim(-5, 95)
+    ax.set_ylim(-5, 95)
+    fig.colorbar(im, ax=ax, label="success rate")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, metadata={"Software": None})
+    plt.close(fig)
