@@ -33,6 +33,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cell.cli.demo",
     "cell.cli.run",
     "cell.cli.results",
+    "cell.cli.line",
     "sim.study.cli",
     "sim.study.bench",
 )

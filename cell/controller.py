@@ -279,6 +279,15 @@ class CellController:
     # -------------------------------------------------------------- the part handshake
     async def _handshake(self, inputs: PlcInputs) -> None:
         now = self._clock.now_s()
+        cycle = self._cycle
+        in_cycle = self._phase in (Phase.INSPECTING, Phase.RESULT_BITS, Phase.RESULT_VALID)
+        if (
+            in_cycle
+            and cycle is not None
+            and (not inputs.part_present or inputs.part_serial != cycle.part.serial)
+        ):
+            await self._part_left(cycle)
+            return
         if self._phase is Phase.WAIT_PART:
             if inputs.part_present and inputs.start_request:
                 part = PartInfo(serial=inputs.part_serial, recipe_id=inputs.recipe_id)
@@ -313,6 +322,17 @@ class CellController:
         elif self._phase is Phase.WAIT_PART_OUT and not inputs.part_present:
             self._cycle = None
             self._set_phase(Phase.WAIT_PART)
+
+    async def _part_left(self, cycle: _Cycle) -> None:
+        """The line took the part away (its own result timeout, an operator) before the
+        handshake ended: the cycle is dropped and the part, if not yet judged, is INCOMPLETE."""
+        why = f"part {cycle.part.serial} left the cell before its result was acknowledged"
+        self.status.raise_alarm(AlarmCode.PART_LEFT, why)
+        log.error("%s (phase %s)", why, self._phase.value)
+        if self._phase is Phase.INSPECTING:
+            await self._cancel_cycle("the part left the cell")
+        self._cycle = None
+        self._set_phase(Phase.WAIT_PART)
 
     async def _inspect(self, part: PartInfo) -> Outcome:
         try:

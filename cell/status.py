@@ -39,6 +39,7 @@ class AlarmCode(IntEnum):
     RESULT_ACK_TIMEOUT = 9
     PLC_HEARTBEAT_LOST = 10
     RECIPE_ERROR = 11
+    PART_LEFT = 12
 
 
 @dataclass(frozen=True)

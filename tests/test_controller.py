@@ -121,3 +121,22 @@ async def test_unhold_in_the_same_scan_as_the_door_closing():
     plc.set(door_closed=True, reset_request=True)
     await scans(ctl, 3)
     assert ctl.packml.state is State.EXECUTE
+
+
+async def test_part_taken_away_mid_cycle_is_incomplete_and_frees_the_handshake():
+    """Regression (shift): the PLC timed out a slow inspection and brought the next part; the
+    cell kept result_valid up for the old part and both sides waited for ever."""
+    block = asyncio.Event()
+    plc, ctl = make(Verdict.OK, block)
+    await start(ctl)
+    plc.set(part_present=True, start_request=True, part_serial=1)
+    await scans(ctl, 2)
+    plc.set(part_serial=2, start_request=False)  # the line swapped the part
+    await scans(ctl, 2)
+    assert ctl.status.has_alarm(AlarmCode.PART_LEFT)
+    assert ctl.status.history[-1].verdict is Verdict.INCOMPLETE
+    assert not plc.outputs.result_valid and plc.outputs.cell_ready
+    block.set()
+    plc.set(start_request=True)
+    out = await run_part(plc, ctl, serial=2)
+    assert out.result_valid and out.result_ok

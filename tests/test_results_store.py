@@ -64,3 +64,14 @@ def test_a_killed_writer_leaves_an_incomplete_record(tmp_path):
         assert len(recovered) == 1
     finally:
         store.close()
+
+
+async def test_writes_from_worker_threads_and_the_loop(tmp_path):
+    """Regression: the inspector stores a cycle from a worker thread (asyncio.to_thread) on a
+    connection opened in the loop's thread; sqlite3 refused it and the part stayed in progress."""
+    import asyncio
+
+    with ResultStore(tmp_path) as store:
+        pid = store.begin_part(5, 1)
+        await asyncio.to_thread(store.finish_part, pid, "OK", "clean", 1.0)
+        assert store.parts()[0].verdict == "OK"

@@ -100,7 +100,12 @@ class RecipeEngine:
         try:
             for step in plan.steps:
                 if isinstance(step, Move):
-                    pending.append(asyncio.create_task(self.robot.move_pose(step.pose)))
+                    move = (
+                        self.robot.move_joints(step.joints)
+                        if step.joints is not None
+                        else self.robot.move_pose(step.pose)
+                    )
+                    pending.append(asyncio.create_task(move))
                 elif isinstance(step, ShowPattern):
                     if self._shown != (step.spec, step.brightness_pct):
                         pending.append(asyncio.create_task(self._show(step)))
@@ -153,7 +158,8 @@ class RecipeEngine:
         for t in compares.values():
             if not t.done():
                 t.cancel()
-        defects = self._defects(plan, records)
+        # Placing blobs on the part casts a ray each: off the event loop, which must keep scanning.
+        defects = await asyncio.to_thread(self._defects, plan, records)
         outcome = self._decide(records, defects, failures)
         timings["cycle_s"] = time.perf_counter() - t0
         timings["overhead_s"] = max(

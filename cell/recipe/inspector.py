@@ -10,11 +10,12 @@ from __future__ import annotations
 import asyncio
 import logging
 from dataclasses import dataclass
+from pathlib import Path
 
 from cell.inspection import Outcome, PartInfo, RecipeBook
 from cell.recipe import golden as golden_mod
 from cell.recipe.engine import CycleRecord, RecipeEngine, overlays
-from cell.recipe.plan import Limits, Plan, PoseFor, Reach, compile_plan, dry_run
+from cell.recipe.plan import JointsFor, Limits, Plan, PoseFor, Reach, compile_plan, dry_run
 from cell.results.store import ResultStore
 from cell.status import Verdict
 
@@ -39,6 +40,8 @@ class RecipeInspector:
         store: ResultStore | None = None,
         reach: Reach | None = None,
         save_images: bool = True,
+        joints_for: JointsFor | None = None,
+        golden_dir: Path | None = None,
     ) -> None:
         self.engine = engine
         self.recipes = recipes
@@ -49,8 +52,8 @@ class RecipeInspector:
         for rid in recipes.ids():
             recipe = recipes.get(rid)
             assert recipe is not None
-            plan = compile_plan(recipe, pose_for, projector_px_per_mm)
-            golden = golden_mod.load(recipe)
+            plan = compile_plan(recipe, pose_for, projector_px_per_mm, joints_for)
+            golden = golden_mod.load(recipe, golden_dir)
             problems = dry_run(plan, limits, reach, golden)
             if problems:
                 log.warning("recipe %s refused: %s", recipe.name, "; ".join(problems))

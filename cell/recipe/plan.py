@@ -13,15 +13,19 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from cell.hal import CameraSettings, PatternSpec, Pose, Roi
+from cell.hal import CameraSettings, Joints, PatternSpec, Pose, Roi
 from cell.recipe.golden import GoldenSet
 from cell.recipe.schema import Recipe
 
 
 @dataclass(frozen=True)
 class Move:
+    """To a capture pose: by joints (moveJ) where the plan knows the arm configuration, else
+    linearly to the TCP pose (moveL)."""
+
     capture: int
     pose: Pose  # TCP in the robot base frame
+    joints: Joints | None = None
 
 
 @dataclass(frozen=True)
@@ -90,8 +94,16 @@ PoseFor = Callable[[float, float, float], Pose]
 Reach = Callable[[Pose], str | None]
 """None when the robot reaches the pose without collision, else why not."""
 
+JointsFor = Callable[[list[Pose]], list[Joints | None]]
+"""The arm configuration for each capture pose in order (None where none is known)."""
 
-def compile_plan(recipe: Recipe, pose_for: PoseFor, projector_px_per_mm: float) -> Plan:
+
+def compile_plan(
+    recipe: Recipe,
+    pose_for: PoseFor,
+    projector_px_per_mm: float,
+    joints_for: JointsFor | None = None,
+) -> Plan:
     spec = PatternSpec(
         kind=recipe.pattern.kind,
         cell_px=max(1, round(recipe.pattern.rog_mm * projector_px_per_mm)),
@@ -99,17 +111,23 @@ def compile_plan(recipe: Recipe, pose_for: PoseFor, projector_px_per_mm: float) 
         colour=recipe.pattern.colour,
     )
     steps: list[Step] = [ShowPattern(spec, recipe.pattern.brightness_pct)]
-    poses: list[Pose] = []
+    poses = [pose_for(c.yaw_deg, c.pitch_deg, c.standoff_mm) for c in recipe.captures]
+    joints = joints_for(poses) if joints_for is not None else [None] * len(poses)
     for i, cap in enumerate(recipe.captures):
-        pose = pose_for(cap.yaw_deg, cap.pitch_deg, cap.standoff_mm)
-        poses.append(pose)
+        pose = poses[i]
         settings = CameraSettings(
             exposure_us=cap.exposure_us or recipe.camera.exposure_us,
             gain_db=recipe.camera.gain_db,
             roi=cap.roi,
             pixel_format=recipe.camera.pixel_format,
         )
-        steps += [Move(i, pose), Configure(settings), Settle(cap.settle_s), Capture(i), Compare(i)]
+        steps += [
+            Move(i, pose, joints[i]),
+            Configure(settings),
+            Settle(cap.settle_s),
+            Capture(i),
+            Compare(i),
+        ]
     steps.append(Report())
     return Plan(recipe, tuple(steps), tuple(poses))
 

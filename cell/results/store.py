@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import sqlite3
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -84,13 +85,18 @@ class ResultStore:
     def __init__(self, directory: str | Path) -> None:
         self.dir = Path(directory)
         self._db: sqlite3.Connection | None = None
+        # The engine writes from worker threads and the event loop alike: one connection shared
+        # across threads, every transaction under this lock.
+        self._lock = threading.RLock()
 
     # ----------------------------------------------------------------- lifecycle
     def open(self) -> list[int]:
         """Open (creating if needed) and recover; returns the ids of recovered parts."""
         self.dir.mkdir(parents=True, exist_ok=True)
         (self.dir / "images").mkdir(exist_ok=True)
-        db = sqlite3.connect(self.dir / "results.sqlite", isolation_level=None, timeout=10)
+        db = sqlite3.connect(
+            self.dir / "results.sqlite", isolation_level=None, timeout=10, check_same_thread=False
+        )
         db.execute("PRAGMA journal_mode=WAL")
         db.execute("PRAGMA synchronous=FULL")  # a finished verdict survives power loss
         db.execute("PRAGMA foreign_keys=ON")
@@ -303,15 +309,24 @@ class ResultStore:
 
     # ----------------------------------------------------------------- helpers
     def _tx(self) -> _Transaction:
-        return _Transaction(self.db)
+        return _Transaction(self.db, self._lock)
 
 
 class _Transaction:
-    def __init__(self, db: sqlite3.Connection) -> None:
+    def __init__(self, db: sqlite3.Connection, lock: threading.RLock) -> None:
         self.db = db
+        self.lock = lock
 
     def __enter__(self) -> None:
-        self.db.execute("BEGIN IMMEDIATE")
+        self.lock.acquire()
+        try:
+            self.db.execute("BEGIN IMMEDIATE")
+        except BaseException:
+            self.lock.release()
+            raise
 
     def __exit__(self, exc_type: object, *_: object) -> None:
-        self.db.execute("ROLLBACK" if exc_type else "COMMIT")
+        try:
+            self.db.execute("ROLLBACK" if exc_type else "COMMIT")
+        finally:
+            self.lock.release()

@@ -1,0 +1,72 @@
+"""``cell line``: run a simulated shift of the whole cell (every device behind its real wire)
+and write its report (HTML + PNG) to --out. The last line printed is one JSON object."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+from pathlib import Path
+
+DEFAULT_RECIPE = "recipes/emblem-interlaced-xy.yaml"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "line", help="run a simulated shift and write its report", description=__doc__
+    )
+    p.add_argument("--parts", type=int, default=6, help="parts the line feeds (default 6)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the part mix and placements")
+    p.add_argument(
+        "--out", default="runs/shift", help="folder for the report, store and golden data"
+    )
+    p.add_argument(
+        "--recipe", default=DEFAULT_RECIPE, help=f"recipe file (default {DEFAULT_RECIPE})"
+    )
+    p.add_argument("--good-fraction", type=float, default=0.5, help="share of good parts (0..1)")
+    p.add_argument("--teach", type=int, default=5, help="good parts taught before the shift (>= 2)")
+    p.add_argument(
+        "--quality", default="draft", help="camera-twin quality preset (draft, standard, fine)"
+    )
+    p.add_argument("--engine", default="gl", choices=("gl", "numpy"), help="camera-twin renderer")
+    p.add_argument("--robot-host", default="127.0.0.61", help="loopback address of the robot twin")
+    p.add_argument(
+        "--robot-speed",
+        type=float,
+        default=1.0,
+        help="robot twin clock factor (2 = motions take half the wall time)",
+    )
+    p.add_argument("--no-images", action="store_true", help="do not keep capture PNGs in the store")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cell.compose_shift import ShiftOptions
+    from cell.shift_runner import run_shift
+
+    if args.parts < 1 or args.teach < 2 or not 0 <= args.good_fraction <= 1:
+        print(
+            "cell line: need --parts >= 1, --teach >= 2 and 0 <= --good-fraction <= 1",
+            file=sys.stderr,
+        )
+        return 2
+    if not Path(args.recipe).exists():
+        print(f"cell line: no recipe file {args.recipe}", file=sys.stderr)
+        return 2
+    opts = ShiftOptions(
+        recipe=Path(args.recipe),
+        out=Path(args.out),
+        parts=args.parts,
+        seed=args.seed,
+        good_fraction=args.good_fraction,
+        teach=args.teach,
+        quality=args.quality,
+        engine=args.engine,
+        robot_host=args.robot_host,
+        save_images=not args.no_images,
+    )
+    summary = asyncio.run(run_shift(opts, progress=sys.stderr.isatty()))
+    print(f"report: {summary['report']}")
+    print(json.dumps({k: v for k, v in summary.items() if k != "options"}))
+    return 0
