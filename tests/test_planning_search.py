@@ -60,13 +60,13 @@ def test_faces_with_one_cover_signature_merge():
 
 
 def test_deterministic_and_limits_reported():
-    p = _random_problem(3)
+    p = _random_problem(3, n_c=40, n_f=400, coverage=0.9)
     a = search.branch_and_bound(p, node_limit=3)
     b = search.branch_and_bound(p, node_limit=3)
     assert a.captures == b.captures and a.nodes == b.nodes == 3
     assert not a.complete and not a.time_limit_hit
-    full = search.branch_and_bound(p)
-    assert full.complete
+    small = _random_problem(3)
+    assert search.branch_and_bound(small).complete
 
 
 def test_children_per_node_are_capped():

@@ -39,8 +39,8 @@ class PlanSettings:
     coverage: float = 0.999
     step_deg: float = 10.0
     limit_deg: float = 80.0
-    time_limit_s: float = 60.0
-    node_limit: int = 200_000
+    time_limit_s: float = 120.0
+    node_limit: int = 100_000
     max_children: int = search.MAX_CHILDREN
 
 

@@ -100,19 +100,20 @@ def branch_and_bound(
     p: CoverProblem,
     *,
     max_children: int = MAX_CHILDREN,
-    time_limit_s: float = 60.0,
-    node_limit: int = 200_000,
+    time_limit_s: float = 120.0,
+    node_limit: int = 100_000,
 ) -> SearchResult:
     t0 = time.perf_counter()
     covers = p.covers.astype(np.float64)
     tol = _TOL * max(p.total_area, 1.0)
     incumbent = greedy(p)
-    best: list[int] = list(incumbent.captures)
-    best_area = incumbent.area
+    best = _swap_two_for_one(p, _without_redundant(p, list(incumbent.captures)))
+    best_area = _area(p, best)
     nodes = 0
     cut = False
     timed_out = False
 
+    bits = _element_bits(p)
     # explicit stack of (chosen, uncovered, area, excluded, dropped) for a depth-first walk
     n_c, n_e = covers.shape
     Node = tuple[list[int], np.ndarray, float, np.ndarray, np.ndarray]
@@ -127,8 +128,12 @@ def branch_and_bound(
         chosen, uncovered, area, excluded, dropped = stack.pop()
         nodes += 1
         if area >= p.target - tol:
-            if len(chosen) < len(best) or (len(chosen) == len(best) and area > best_area + tol):
-                best, best_area = chosen, area
+            lean = _without_redundant(p, chosen)
+            if len(lean) < len(best):
+                lean = _swap_two_for_one(p, lean)
+            lean_area = _area(p, lean)
+            if len(lean) < len(best) or (len(lean) == len(best) and lean_area > best_area + tol):
+                best, best_area = lean, lean_area
             continue
         gains = covers[:, uncovered] @ p.weights[uncovered]
         gains[excluded] = 0.0
@@ -139,6 +144,8 @@ def branch_and_bound(
             continue  # the target cannot be reached below this node
         lower = int(np.searchsorted(reach, need)) + 1
         if len(chosen) + lower >= len(best):
+            continue
+        if len(chosen) + _disjoint_bound(p, bits, uncovered, excluded, need) >= len(best):
             continue
         branch = _branching(p, uncovered, excluded, dropped, gains, need, max_children)
         if branch is None:
@@ -167,6 +174,78 @@ def branch_and_bound(
         seconds=time.perf_counter() - t0,
         notes={"greedy_captures": len(incumbent.captures)},
     )
+
+
+def _element_bits(p: CoverProblem) -> list[int]:
+    """Each element's covering candidates as one Python integer bit set (fast AND / OR)."""
+    packed = np.packbits(p.covers, axis=0, bitorder="little")  # (ceil(C/8), E)
+    return [int.from_bytes(packed[:, e].tobytes(), "little") for e in range(p.covers.shape[1])]
+
+
+def _disjoint_bound(
+    p: CoverProblem, bits: list[int], uncovered: np.ndarray, excluded: np.ndarray, need: float
+) -> int:
+    """A lower bound on the captures still needed: elements that must be covered (heavier than
+    the slack) and share no remaining candidate each need a capture of their own. Greedy
+    packing, elements with the fewest candidates first."""
+    elems = np.flatnonzero(uncovered)
+    if not len(elems):
+        return 0
+    allowed = int.from_bytes(np.packbits(~excluded, bitorder="little").tobytes(), "little")
+    counts = p.covers[:, elems][~excluded].sum(axis=0)
+    slack = float(p.weights[elems[counts > 0]].sum()) - need
+    must = elems[(p.weights[elems] > slack) & (counts > 0)]
+    if not len(must):
+        return 0
+    order = must[np.argsort(counts[np.searchsorted(elems, must)], kind="stable")]
+    used, picked = 0, 0
+    for e in order:
+        b = bits[e] & allowed
+        if not b & used:
+            picked += 1
+            used |= b
+    return picked
+
+
+def _area(p: CoverProblem, chosen: list[int]) -> float:
+    return float(p.weights[p.covers[chosen].any(axis=0)].sum()) if chosen else 0.0
+
+
+def _without_redundant(p: CoverProblem, chosen: list[int]) -> list[int]:
+    """Drop captures the others make unnecessary, latest first (a capture chosen early for its
+    large area is often covered by later, more specific ones)."""
+    tol = _TOL * max(p.total_area, 1.0)
+    keep = list(chosen)
+    for c in reversed(chosen):
+        rest = [k for k in keep if k != c]
+        if _area(p, rest) >= p.target - tol:
+            keep = rest
+    return keep
+
+
+def _swap_two_for_one(p: CoverProblem, chosen: list[int]) -> list[int]:
+    """Local improvement of a plan: replace two captures by one candidate that covers all the
+    area only those two covered (the target is then still met), until no such swap is left.
+    Pairs are tried in plan order, candidates by index, so the result is deterministic."""
+    sol = list(chosen)
+    improved = True
+    while improved and len(sol) >= 2:
+        improved = False
+        count = p.covers[sol].sum(axis=0)
+        for i in range(len(sol)):
+            for j in range(i + 1, len(sol)):
+                a, b = sol[i], sol[j]
+                only = (count - p.covers[a] - p.covers[b] == 0) & (p.covers[a] | p.covers[b])
+                fits = np.asarray(p.covers[:, only].all(axis=1))
+                fits[sol] = False
+                hit = np.flatnonzero(fits)
+                if len(hit):
+                    sol = [c for c in sol if c not in (a, b)] + [int(hit[0])]
+                    improved = True
+                    break
+            if improved:
+                break
+    return sol
 
 
 def _branching(
