@@ -84,3 +84,22 @@ def test_overlay_marks_blobs(scene):
     result = cmp.compare(model, bad)
     pic = cmp.overlay(bad, result)
     assert pic.shape == (*bad.shape[:2], 3) and (pic != bad).any()
+
+
+def test_edge_tolerance_absorbs_subpixel_edge_motion():
+    """A sharp edge that moves by a fraction of a pixel between teach and inspection is not a
+    defect with the default 1 px edge tolerance, but is flagged without it."""
+
+    def edge(x0):
+        img = np.zeros((200, 200, 3), np.float32)
+        xs = np.arange(200)[None, :, None]
+        img[:] = np.clip((xs - x0) * 255.0, 0, 255)  # a one-pixel ramp from dark to white
+        return img.astype(np.uint8)
+
+    goods = [edge(100.0), edge(100.0), edge(100.0)]
+    tight = teach(goods, ThresholdModel(edge_px=0))
+    tolerant = teach(goods, ThresholdModel(edge_px=1))
+    moved = edge(100.6)
+    # register on a blank image would be ill-posed: compare the thresholds directly
+    assert (moved < tight.lower).any() or (moved > tight.upper).any()
+    assert not ((moved < tolerant.lower).any() or (moved > tolerant.upper).any())

@@ -57,6 +57,7 @@ class Detection:
     abs_dark: float = 12.0
     var_bright: float = 4.0
     var_dark: float = 4.0
+    edge_px: int = 1
     min_quality: float = 0.3
     max_shift_px: float = 40.0
     min_area_px: int = 3
@@ -271,6 +272,7 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
         abs_dark=c.number(dm, "abs_dark", "detection", 0, 4095, d0.abs_dark),
         var_bright=c.number(dm, "var_bright", "detection", 0, 100, d0.var_bright),
         var_dark=c.number(dm, "var_dark", "detection", 0, 100, d0.var_dark),
+        edge_px=c.number(dm, "edge_px", "detection", 0, 5, d0.edge_px, True),
         min_quality=c.number(dm, "min_quality", "detection", 0, 1, d0.min_quality),
         max_shift_px=c.number(dm, "max_shift_px", "detection", 0, 1000, d0.max_shift_px),
         min_area_px=c.number(dm, "min_area_px", "detection", 1, 1 << 20, d0.min_area_px, True),

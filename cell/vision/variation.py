@@ -9,7 +9,10 @@ and a dark deviation do not mean the same on a specular part:
 
 A pixel of an inspected image above ``upper`` or below ``lower`` deviates from the golden part.
 ``abs_*`` [DN] is the floor that noise-free regions still get; ``var_*`` scales the taught
-variation.
+variation. ``edge_px`` widens both bands by a grey dilation (upper) and erosion (lower) over a
+(2 edge_px + 1)^2 neighbourhood: registration leaves sub-pixel residuals and the placement of a
+part moves its glints and edges slightly, which at a sharp edge of the pattern or silhouette
+would otherwise read as a deviation. A defect a few pixels wide still stands out.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from cell.vision.register import Template
@@ -30,8 +34,11 @@ class ThresholdModel:
     abs_dark: float = 12.0
     var_bright: float = 4.0
     var_dark: float = 4.0
+    edge_px: int = 1
 
     def __post_init__(self) -> None:
+        if int(self.edge_px) != self.edge_px or not 0 <= self.edge_px <= 5:
+            raise ValueError(f"threshold edge_px must be an integer 0..5, got {self.edge_px}")
         for name, value in asdict(self).items():
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"threshold {name} must be finite and >= 0, got {value}")
@@ -98,6 +105,10 @@ def build(
     # Saturated at the sensor's range: a pixel at full scale can never read brighter.
     upper = np.clip(np.floor(mean + band_hi), 0, top).astype(dtype)
     lower = np.clip(np.ceil(mean - band_lo), 0, top).astype(dtype)
+    if thresholds.edge_px > 0:
+        k = np.ones((2 * thresholds.edge_px + 1,) * 2, np.uint8)
+        upper = np.atleast_3d(cv2.dilate(upper, k)).reshape(upper.shape)
+        lower = np.atleast_3d(cv2.erode(lower, k)).reshape(lower.shape)
     mean32 = mean.astype(np.float32)
     return VariationModel(
         mean32,
