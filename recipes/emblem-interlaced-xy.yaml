@@ -6,7 +6,7 @@ name: emblem-interlaced-xy
 version: 1
 part: {mesh: parts/emblem.ply, material: metal}
 pattern: {kind: interlaced-xy, rog_mm: 0.1, levels: 120, colour: true, brightness_pct: 80}
-camera: {exposure_us: 2000, gain_db: 0, pixel_format: rgb8}
+camera: {exposure_us: 10000, gain_db: 0, pixel_format: rgb8}
 captures:
 - yaw_deg: 0.0
   pitch_deg: 10.0
@@ -57,13 +57,14 @@ captures:
   standoff_mm: 300.0
   roi: {x_px: 528, y_px: 344, width_px: 1288, height_px: 1272}
 - yaw_deg: -70.0
-  pitch_deg: -40.0
+  pitch_deg: -30.0
   standoff_mm: 300.0
-  roi: {x_px: 592, y_px: 720, width_px: 1120, height_px: 560}
-- yaw_deg: -80.0
-  pitch_deg: -20.0
+  roi: {x_px: 584, y_px: 712, width_px: 1144, height_px: 568}
+- yaw_deg: -70.0
+  pitch_deg: -70.0
   standoff_mm: 300.0
-  roi: {x_px: 600, y_px: 856, width_px: 1160, height_px: 320}
+  roi: {x_px: 720, y_px: 768, width_px: 1000, height_px: 488}
+detection: {abs_bright: 6, abs_dark: 6, var_bright: 5, var_dark: 5, edge_px: 1}
 golden: {path: golden/emblem-interlaced-xy}
 plan:
   tool: cell plan
@@ -78,5 +79,5 @@ plan:
   inspectable_mm2: 5358.36
   optimum_captures: 14
   greedy_captures: 19
-  tour_s: 37.268
+  tour_s: 35.554
   travel_model: robot twin moveJ
