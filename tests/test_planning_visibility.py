@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import math
 
 import numpy as np
@@ -115,3 +116,6 @@ def test_maps_from_csv_pick_and_aggregate(tmp_path):
     with pytest.raises(ValueError, match="no region size"):
         pick_map(maps, 0.8, rog_mm=0.3)
     assert success_maps(rows, "dielectric", "interlaced-xy") == []
+    packed = tmp_path / "s.csv.gz"
+    packed.write_bytes(gzip.compress((tmp_path / "s.csv").read_bytes()))
+    assert read_study_rows(packed) == rows

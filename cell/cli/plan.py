@@ -37,7 +37,7 @@ from cell.planning.report import coverage_png, success_map_png, table_csv, table
 from cell.planning.visibility import Rig
 from cell.recipe.schema import SCHEMA, load_recipe
 
-DEFAULT_STUDY = Path("docs/study/success.csv")
+DEFAULT_STUDIES = (Path("docs/study/success.csv"), Path("docs/study/success.csv.gz"))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -54,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threshold", type=float, default=DEFAULT_CHI, help="chi (default 0.8)")
     p.add_argument("--out", type=Path, required=True, help="recipe YAML to write")
     p.add_argument(
-        "--study", type=Path, default=None, help=f"success.csv (default {DEFAULT_STUDY})"
+        "--study", type=Path, default=None, help="success.csv or .csv.gz (default: docs/study/)"
     )
     p.add_argument("--rog-mm", type=float, default=None, help="region size (default: best)")
     p.add_argument("--defects", default=None, help="defect kinds to require (default: all)")
@@ -74,7 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     t_start = time.perf_counter()
-    study = args.study or DEFAULT_STUDY
+    study = args.study or next((p for p in DEFAULT_STUDIES if p.is_file()), DEFAULT_STUDIES[0])
     if not study.is_file():
         print(f"cell plan: no study CSV at {study} (give --study)", file=sys.stderr)
         return 2
@@ -117,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
     wrote_recipe = False
     if plan.order:
         recipe = recipe_dict(plan, args, name, study, travel_is_robot=not args.no_robot)
+        recipe = _keep_author_settings(recipe, args.out)
         _write_recipe(args.out, _yaml_text(recipe, plan))
         wrote_recipe = True
     else:
@@ -142,6 +143,27 @@ def run(args: argparse.Namespace) -> int:
     )
     print(json.dumps(summary, sort_keys=True), flush=True)
     return 0 if wrote_recipe else 1
+
+
+KEPT_ON_REPLAN = ("id", "camera", "detection", "golden", "notes")
+
+
+def _keep_author_settings(recipe: dict[str, Any], out: Path) -> dict[str, Any]:
+    """Re-planning into an existing recipe keeps what its author set that planning does not
+    decide (id, camera, detection, golden, notes); captures, part, pattern and plan are new."""
+    if not out.is_file():
+        return recipe
+    try:
+        old = yaml.safe_load(out.read_text())
+    except (OSError, yaml.YAMLError):
+        return recipe
+    if not isinstance(old, dict):
+        return recipe
+    merged = dict(recipe)
+    for key in KEPT_ON_REPLAN:
+        if key in old:
+            merged[key] = old[key]
+    return {k: merged[k] for k in [*recipe, *(k for k in merged if k not in recipe)]}
 
 
 def _write_recipe(out: Path, text: str) -> None:

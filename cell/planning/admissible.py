@@ -21,6 +21,7 @@ face's normal and the projector's position (see :mod:`cell.planning.visibility`)
 from __future__ import annotations
 
 import csv
+import gzip
 import math
 from collections import defaultdict
 from collections.abc import Sequence
@@ -113,8 +114,14 @@ def _axis_weights(grid: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def read_study_rows(path: str | Path) -> list[dict[str, str]]:
-    with Path(path).open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    """The rows of a study's success.csv (or success.csv.gz, as docs/study/ keeps it)."""
+    path = Path(path)
+    if path.suffix == ".gz":
+        with gzip.open(path, "rt", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    else:
+        with path.open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
     need = {"material", "pattern", "rog_mm", "levels", "px_per_mm", "view_deg", "light_deg"}
     need |= {"defect", "success_rate"}
     if rows and not need <= rows[0].keys():
