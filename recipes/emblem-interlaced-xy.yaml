@@ -70,8 +70,8 @@ plan:
   tool: cell plan
   px_per_mm: 15.0
   chi: 0.8
-  study: docs/planning/provisional-study-metal.csv
-  study_sha256_16: a38d8ee7432ecb5e
+  study: docs/study/success.csv.gz
+  study_sha256_16: 42d5d08d512f09af
   study_map: metal interlaced-xy 0.1 mm x 120
   defects: [colour, crack, crater]
   aggregate: mean

@@ -163,7 +163,9 @@ def _keep_author_settings(recipe: dict[str, Any], out: Path) -> dict[str, Any]:
     for key in KEPT_ON_REPLAN:
         if key in old:
             merged[key] = old[key]
-    return {k: merged[k] for k in [*recipe, *(k for k in merged if k not in recipe)]}
+    order = ("schema", "id", "name", "version", "part", "pattern", "camera", "captures")
+    order += ("detection", "golden", "notes", "plan")
+    return {k: merged[k] for k in order if k in merged}
 
 
 def _write_recipe(out: Path, text: str) -> None:
