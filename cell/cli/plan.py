@@ -146,6 +146,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 KEPT_ON_REPLAN = ("id", "camera", "detection", "golden", "notes")
+RECIPE_KEY_ORDER = (
+    *("schema", "id", "name", "version", "part", "pattern", "camera", "captures"),
+    *("detection", "golden", "notes", "plan"),
+)
 
 
 def _keep_author_settings(recipe: dict[str, Any], out: Path) -> dict[str, Any]:
@@ -163,8 +167,7 @@ def _keep_author_settings(recipe: dict[str, Any], out: Path) -> dict[str, Any]:
     for key in KEPT_ON_REPLAN:
         if key in old:
             merged[key] = old[key]
-    order = ("schema", "id", "name", "version", "part", "pattern", "camera", "captures")
-    order += ("detection", "golden", "notes", "plan")
+    order = [*RECIPE_KEY_ORDER]
     return {k: merged[k] for k in order if k in merged}
 
 
