@@ -103,3 +103,17 @@ def test_edge_tolerance_absorbs_subpixel_edge_motion():
     # register on a blank image would be ill-posed: compare the thresholds directly
     assert (moved < tight.lower).any() or (moved > tight.upper).any()
     assert not ((moved < tolerant.lower).any() or (moved > tolerant.upper).any())
+
+
+def test_registers_on_the_textured_part_of_a_mostly_dark_image():
+    """Regression (shift): a specular part is mostly dark; the fixed central window saw nothing
+    and every such capture came out unalignable."""
+    tex = textured((400, 400))
+    dark = np.zeros_like(tex)
+    dark[4:70, 300:396] = tex[4:70, 300:396]  # glints only in a corner, outside the centre
+    goods = [shifted(dark, 0, 0, noise=0.5, seed=s) for s in range(4)]
+    model = teach(goods, ThresholdModel())
+    result = cmp.compare(model, shifted(dark, 1.4, -0.9, noise=0.5, seed=7))
+    assert not result.unalignable, result.reason
+    assert result.registration.dx_px == pytest.approx(1.4, abs=0.2)
+    assert result.registration.dy_px == pytest.approx(-0.9, abs=0.2)

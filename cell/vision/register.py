@@ -43,15 +43,42 @@ def _phase(ref: np.ndarray, img: np.ndarray) -> tuple[float, float, float]:
     return float(dx), float(dy), float(response)
 
 
+WINDOW_PX = 256
+
+
+def _textured_window(grey: np.ndarray, win: int) -> tuple[int, int]:
+    """Top-left corner of the ``win`` x ``win`` block with the most gradient energy.
+
+    A specular part seen under a projector is mostly dark, with its structure where glints and
+    the pattern's reflection fall; a fixed central window may see nothing to register on.
+    """
+    h, w = grey.shape
+    if win >= h and win >= w:
+        return 0, 0
+    gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)
+    energy = cv2.integral(gx * gx + gy * gy, sdepth=cv2.CV_64F)
+    step = max(8, win // 8)
+    best, corner = -1.0, ((w - win) // 2, (h - win) // 2)
+    for y in range(0, h - win + 1, step):
+        for x in range(0, w - win + 1, step):
+            e = energy[y + win, x + win] - energy[y, x + win] - energy[y + win, x] + energy[y, x]
+            if e > best:
+                best, corner = float(e), (x, y)
+    return corner
+
+
 @dataclass(frozen=True)
 class Template:
-    """A reference prepared once for many registrations: grey image and its 4x reduction."""
+    """A reference prepared once for many registrations: its grey image, a 4x reduction for
+    the coarse search and the most textured window for the fine one."""
 
     grey: np.ndarray
     small: np.ndarray | None
+    window: tuple[int, int, int] = (0, 0, WINDOW_PX)  # x0, y0, side
 
     @staticmethod
-    def of(reference: np.ndarray) -> Template:
+    def of(reference: np.ndarray, window_px: int = WINDOW_PX) -> Template:
         grey = to_grey(reference)
         h, w = grey.shape
         small = (
@@ -59,12 +86,12 @@ class Template:
             if min(h, w) >= 128
             else None
         )
-        return Template(grey, small)
+        win = min(window_px, h, w)
+        x0, y0 = _textured_window(grey, win)
+        return Template(grey, small, (x0, y0, win))
 
 
-def register(
-    reference: np.ndarray | Template, image: np.ndarray, window_px: int = 256
-) -> Registration:
+def register(reference: np.ndarray | Template, image: np.ndarray) -> Registration:
     """Shift of ``image`` relative to ``reference`` (both (H, W) or (H, W, C), same size).
 
     ``reference`` may be the float mean of a variation model, or a prepared :class:`Template`.
@@ -82,9 +109,9 @@ def register(
         cdx, cdy = 4 * cdx, 4 * cdy
     else:
         cdx = cdy = 0.0
-    # Fine: a central window of the reference against the image window moved by the coarse shift.
-    win = min(window_px, h, w)
-    y0, x0 = (h - win) // 2, (w - win) // 2
+    # Fine: the template's most textured window against the image window moved by the coarse
+    # shift.
+    x0, y0, win = tpl.window
     sx, sy = round(cdx), round(cdy)
     ix0 = int(np.clip(x0 + sx, 0, w - win))
     iy0 = int(np.clip(y0 + sy, 0, h - win))
