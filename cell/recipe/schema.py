@@ -225,7 +225,10 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
     pattern = PatternSettings(
         kind=kind,  # type: ignore[arg-type]
         rog_mm=c.number(pt, "rog_mm", "pattern", 0.01, 100.0),
-        levels=c.number(pt, "levels", "pattern", 2, 4096, integer=True),
+        # eq 30: the reference has one element; every other kind needs a sequence (eq 25)
+        levels=c.number(
+            pt, "levels", "pattern", 1 if kind == "reference" else 2, 4096, integer=True
+        ),
         colour=c.flag(pt, "colour", "pattern", True),
         brightness_pct=c.number(pt, "brightness_pct", "pattern", 0.0, 100.0, default=100.0),
     )

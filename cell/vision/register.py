@@ -57,7 +57,7 @@ def _textured_window(grey: np.ndarray, win: int) -> tuple[int, int]:
         return 0, 0
     gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)
-    energy = cv2.integral(gx * gx + gy * gy, sdepth=cv2.CV_64F)
+    energy = cv2.integral(np.asarray(gx * gx + gy * gy, dtype=np.float32), sdepth=cv2.CV_64F)
     step = max(8, win // 8)
     best, corner = -1.0, ((w - win) // 2, (h - win) // 2)
     for y in range(0, h - win + 1, step):
