@@ -4,7 +4,11 @@ VENV  ?= .venv
 BIN   := $(VENV)/bin
 STAMP := $(VENV)/.bootstrapped
 
-.PHONY: setup demo test check lint format typecheck layering unit hil lock clean
+.PHONY: setup demo demo-backbone test check lint format typecheck layering unit hil lock clean
+
+# The main job: a short simulated shift on the emblem recipe (every device behind its real wire),
+# ending with the report's path. DEMO_ARGS adds or overrides options of `cell line`.
+DEMO_ARGS ?=
 
 $(STAMP): pyproject.toml requirements.lock scripts/bootstrap.sh
 	bash scripts/bootstrap.sh $(VENV)
@@ -13,6 +17,10 @@ $(STAMP): pyproject.toml requirements.lock scripts/bootstrap.sh
 setup: $(STAMP)
 
 demo: setup
+	$(BIN)/cell line --parts 4 --teach 5 --robot-speed 4 --out runs/demo $(DEMO_ARGS)
+
+# The backbone alone: PLC and screen twins, patterns shown, honest INCOMPLETE verdicts.
+demo-backbone: setup
 	$(BIN)/cell demo
 
 test: setup

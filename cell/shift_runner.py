@@ -171,10 +171,17 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
         plc_control = str(twins["plc"].info["control"])
         done: list[dict[str, Any]] = []
         bar = tqdm(total=opts.parts, desc="shift", unit="part", disable=not progress)
+        shown = 0
         try:
             while not runner.done():
                 done = [p for p in (await request(plc_control, "log"))["parts"] if p.get("bin")]
-                bar.update(len(done) - bar.n)
+                if not progress:  # no terminal for a bar: one line per part instead
+                    for p in done[shown:]:
+                        r = next((r for r in status.history if r.serial == p["serial"]), None)
+                        verdict = r.verdict.value if r else "no result"
+                        print(f"part {p['serial']}: {verdict} -> {p['bin']}", flush=True)
+                bar.update(len(done) - shown)
+                shown = len(done)
                 if len(done) >= opts.parts:
                     break
                 await asyncio.sleep(0.5)
