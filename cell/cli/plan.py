@@ -296,7 +296,9 @@ def recipe_dict(
             "colour": True,
             "brightness_pct": 80,
         },
-        "camera": {"exposure_us": 2000, "gain_db": 0, "pixel_format": "rgb8"},
+        # The study's success maps hold at the study's one exposure (a Lambertian white at 80 %
+        # of full scale), which is 10 ms for the camera twin at the 300 mm reference distance.
+        "camera": {"exposure_us": 10000, "gain_db": 0, "pixel_format": "rgb8"},
         "captures": captures,
         "golden": {"path": f"golden/{name}"},
         "plan": {
