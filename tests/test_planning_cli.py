@@ -64,7 +64,7 @@ def test_plan_end_to_end_and_deterministic(tmp_path, capsys, small_part):
     assert out.read_text() == first
     assert again["captures"] == res["captures"]
     # re-planning keeps what the recipe's author set that planning does not decide
-    out.write_text(first.replace("exposure_us: 2000", "exposure_us: 5000"))
+    out.write_text(first.replace("exposure_us: 10000", "exposure_us: 5000"))
     _plan(capsys, small_part, csv, out, "--no-verify")
     assert load_recipe(out).camera.exposure_us == 5000
 
