@@ -46,7 +46,7 @@ hil: setup
 
 lock: setup
 	{ echo "# Exact versions installed by scripts/bootstrap.sh (pip freeze of a working .venv). Update with: make lock"; \
-	  $(BIN)/pip freeze --exclude-editable | grep -v '^-e '; } > requirements.lock
+	  $(BIN)/pip freeze --all --exclude-editable | grep -v -e '^-e ' -e '^pip=='; } > requirements.lock
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
