@@ -15,8 +15,6 @@ twins. Wiring (docs/shift.md):
 
 from __future__ import annotations
 
-import asyncio
-import json
 import logging
 import math
 from dataclasses import dataclass, field
@@ -217,16 +215,6 @@ def screen_pattern_source(control: str, cache_dir: Path) -> Any:
         return cache[key]
 
     return source
-
-
-def json_line(obj: dict[str, Any]) -> str:
-    return json.dumps(obj, default=float)
-
-
-async def settle_twins(tasks: list[asyncio.Task[Any]]) -> None:
-    for t in tasks:
-        t.cancel()
-    await asyncio.gather(*tasks, return_exceptions=True)
 
 
 def joints_for_fn(layout: Any) -> Any:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 from cell.hal import CameraSettings, Joints, PatternSpec, Pose, Roi
 from cell.recipe.golden import GoldenSet
@@ -158,7 +157,3 @@ def dry_run(plan: Plan, limits: Limits, reach: Reach | None, golden: GoldenSet |
     else:
         problems += golden.problems_for(plan.recipe)
     return problems
-
-
-def golden_path(recipe: Recipe) -> Path:
-    return recipe.golden_dir()
