@@ -1,4 +1,4 @@
-"""``cell demo``: the main job on the simulated cell.
+"""``cell demo``: the backbone alone (the full main job is ``cell line``, run by make demo).
 
 Starts the twins as their own processes, connects the real drivers over the real wires, lets the
 PLC twin feed a few parts, and runs every part through the handshake. Prints one line per part
@@ -20,7 +20,9 @@ from cell.protocols.jsonlines import request
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the main job on the simulated cell", description=__doc__)
+    p = sub.add_parser(
+        "demo", help="the backbone alone: PLC and screen twins, handshake", description=__doc__
+    )
     p.add_argument("--parts", type=int, default=3, help="parts the PLC twin feeds (default 3)")
     p.add_argument("--config", default=None, help="cell config YAML (default: built-in sim cell)")
     p.add_argument("--recipe-id", type=int, default=1, help="recipe id the PLC requests")
