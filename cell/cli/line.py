@@ -64,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
         quality=args.quality,
         engine=args.engine,
         robot_host=args.robot_host,
+        robot_speed=args.robot_speed,
         save_images=not args.no_images,
     )
     summary = asyncio.run(run_shift(opts, progress=sys.stderr.isatty()))
