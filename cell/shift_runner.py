@@ -272,6 +272,7 @@ def _report(
         "quality": opts.quality,
         "engine": opts.engine,
         "teach": opts.teach,
+        "robot_speed": opts.robot_speed,
         "seconds": round(seconds, 1),
     }
     path = write_report(parts, out, meta)
