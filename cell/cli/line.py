@@ -9,6 +9,8 @@ import json
 import sys
 from pathlib import Path
 
+from cell.compose_shift import ShiftOptions
+
 DEFAULT_RECIPE = "recipes/emblem-interlaced-xy.yaml"
 
 
@@ -42,7 +44,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cell.compose_shift import ShiftOptions
     from cell.shift_runner import run_shift
 
     if args.parts < 1 or args.teach < 2 or not 0 <= args.good_fraction <= 1:
@@ -54,7 +55,15 @@ def run(args: argparse.Namespace) -> int:
     if not Path(args.recipe).exists():
         print(f"cell line: no recipe file {args.recipe}", file=sys.stderr)
         return 2
-    opts = ShiftOptions(
+    summary = asyncio.run(run_shift(options(args), progress=sys.stderr.isatty()))
+    print(f"report: {summary['report']}")
+    print(json.dumps({k: v for k, v in summary.items() if k != "options"}))
+    return 0
+
+
+def options(args: argparse.Namespace) -> ShiftOptions:
+    """The shift's options from the command line (every flag reaches the shift)."""
+    return ShiftOptions(
         recipe=Path(args.recipe),
         out=Path(args.out),
         parts=args.parts,
@@ -67,7 +76,3 @@ def run(args: argparse.Namespace) -> int:
         robot_speed=args.robot_speed,
         save_images=not args.no_images,
     )
-    summary = asyncio.run(run_shift(opts, progress=sys.stderr.isatty()))
-    print(f"report: {summary['report']}")
-    print(json.dumps({k: v for k, v in summary.items() if k != "options"}))
-    return 0

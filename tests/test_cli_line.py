@@ -1,0 +1,41 @@
+from pathlib import Path
+
+from cell.cli import build_parser
+from cell.cli.line import options
+
+
+def test_every_flag_reaches_the_shift():
+    """Regression: --robot-speed was parsed and then dropped on the way to the shift."""
+    args = build_parser().parse_args(
+        [
+            "line",
+            "--parts",
+            "7",
+            "--seed",
+            "3",
+            "--out",
+            "x",
+            "--good-fraction",
+            "0.25",
+            "--teach",
+            "4",
+            "--quality",
+            "fine",
+            "--engine",
+            "numpy",
+            "--robot-host",
+            "127.0.0.9",
+            "--robot-speed",
+            "3",
+            "--no-images",
+        ]
+    )
+    o = options(args)
+    assert (o.parts, o.seed, o.out, o.good_fraction, o.teach) == (7, 3, Path("x"), 0.25, 4)
+    assert (o.quality, o.engine, o.robot_host, o.robot_speed, o.save_images) == (
+        "fine",
+        "numpy",
+        "127.0.0.9",
+        3.0,
+        False,
+    )
