@@ -1,4 +1,4 @@
-"""Shared fixtures for unit and HIL tests."""
+"""Fixtures shared by every test (tests/ and hil_tests/)."""
 
 from __future__ import annotations
 
