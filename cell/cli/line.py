@@ -39,6 +39,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=1.0,
         help="robot twin clock factor (2 = motions take half the wall time)",
     )
+    p.add_argument(
+        "--jitter-mm",
+        type=float,
+        default=0.05,
+        help="placement error of each part on the fixture, std dev [mm]",
+    )
+    p.add_argument(
+        "--jitter-deg",
+        type=float,
+        default=0.05,
+        help="placement error of each part about its normal, std dev [deg]",
+    )
     p.add_argument("--no-images", action="store_true", help="do not keep capture PNGs in the store")
     p.set_defaults(func=run)
 
@@ -74,5 +86,7 @@ def options(args: argparse.Namespace) -> ShiftOptions:
         engine=args.engine,
         robot_host=args.robot_host,
         robot_speed=args.robot_speed,
+        placement_jitter_mm=args.jitter_mm,
+        placement_jitter_deg=args.jitter_deg,
         save_images=not args.no_images,
     )
