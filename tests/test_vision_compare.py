@@ -117,3 +117,16 @@ def test_registers_on_the_textured_part_of_a_mostly_dark_image():
     assert not result.unalignable, result.reason
     assert result.registration.dx_px == pytest.approx(1.4, abs=0.2)
     assert result.registration.dy_px == pytest.approx(-0.9, abs=0.2)
+
+
+def test_small_but_strong_deviation_is_a_defect_faint_small_one_is_not(scene):
+    """Regression (shift): a crater's glint of a few pixels, 240 DN beyond the band, was dropped
+    by the area filter that is there to reject faint specks."""
+    tex, model = scene
+    settings = cmp.CompareSettings(min_area_px=8, strong_dn=20)
+    glint = shifted(tex, 0.4, 0.2, noise=1.5, seed=4)
+    glint[150:152, 150:152] = 255  # 4 px, far beyond any band
+    assert cmp.compare(model, glint, settings).defective
+    speck = shifted(tex, 0.4, 0.2, noise=1.5, seed=4)
+    speck[150:152, 150:152] = np.clip(model.upper[150:152, 150:152].astype(int) + 3, 0, 255)
+    assert not cmp.compare(model, speck, settings).defective

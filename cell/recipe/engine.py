@@ -96,6 +96,7 @@ class RecipeEngine:
             min_quality=recipe.detection.min_quality,
             max_shift_px=recipe.detection.max_shift_px,
             min_area_px=recipe.detection.min_area_px,
+            strong_dn=recipe.detection.strong_dn,
         )
         try:
             for step in plan.steps:

@@ -61,6 +61,7 @@ class Detection:
     min_quality: float = 0.3
     max_shift_px: float = 40.0
     min_area_px: int = 3
+    strong_dn: float = 20.0
     merge_distance_mm: float = 1.0
 
 
@@ -279,6 +280,7 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
         min_quality=c.number(dm, "min_quality", "detection", 0, 1, d0.min_quality),
         max_shift_px=c.number(dm, "max_shift_px", "detection", 0, 1000, d0.max_shift_px),
         min_area_px=c.number(dm, "min_area_px", "detection", 1, 1 << 20, d0.min_area_px, True),
+        strong_dn=c.number(dm, "strong_dn", "detection", 0, 65535, d0.strong_dn),
         merge_distance_mm=c.number(
             dm, "merge_distance_mm", "detection", 0, 100, d0.merge_distance_mm
         ),

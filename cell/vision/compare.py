@@ -3,8 +3,10 @@
 The result says one of three things, never a guess:
 - ``unalignable``: registration quality is below the gate or the shift exceeds the limit — the
   part cannot be judged from this image (the verdict becomes INCOMPLETE, not NOK);
-- defects: connected regions above the bright threshold or below the dark one, at least
-  ``min_area_px`` large, each with area, contrast and centroid;
+- defects: connected regions above the bright threshold or below the dark one, each with area,
+  contrast and centroid, that are at least ``min_area_px`` large *or* exceed the band somewhere
+  by ``strong_dn`` or more: on a specular part a defect may show as a glint of a few pixels far
+  beyond any noise, while a faint excursion needs area to be believed;
 - clean: no such region.
 """
 
@@ -24,6 +26,7 @@ class CompareSettings:
     min_quality: float = 0.3
     max_shift_px: float = 40.0
     min_area_px: int = 3
+    strong_dn: float = 20.0
     border_px: int = 4
 
 
@@ -49,7 +52,9 @@ class CompareResult:
         return not self.unalignable and bool(self.blobs)
 
 
-def _blobs(mask: np.ndarray, excess: np.ndarray, polarity: str, min_area: int) -> list[Blob]:
+def _blobs(
+    mask: np.ndarray, excess: np.ndarray, polarity: str, min_area: int, strong_dn: float
+) -> list[Blob]:
     if cv2.countNonZero(mask) == 0:  # the common case on a good part
         return []
     # Label only the rectangle holding the flagged pixels: full-frame labelling costs ~8 ms.
@@ -60,11 +65,12 @@ def _blobs(mask: np.ndarray, excess: np.ndarray, polarity: str, min_area: int) -
     out: list[Blob] = []
     for i in range(1, n):
         area = int(stats[i, cv2.CC_STAT_AREA])
-        if area < min_area:
-            continue
         x, y, w, h = (int(stats[i, k]) for k in (0, 1, 2, 3))
         region = labels[y : y + h, x : x + w] == i
-        contrast = float(excess[y : y + h, x : x + w][region].mean())
+        values = excess[y : y + h, x : x + w][region]
+        if area < min_area and float(values.max()) < strong_dn:
+            continue
+        contrast = float(values.mean())
         centroid = (float(centroids[i, 0]) + ox, float(centroids[i, 1]) + oy)
         out.append(Blob(polarity, area, contrast, centroid, (x + ox, y + oy, w, h)))
     return out
@@ -109,8 +115,8 @@ def compare(
         m[-b:, :] = 0
         m[:, :b] = 0
         m[:, -b:] = 0
-    blobs = _blobs(bright, over_max, "bright", s.min_area_px) + _blobs(
-        dark, under_max, "dark", s.min_area_px
+    blobs = _blobs(bright, over_max, "bright", s.min_area_px, s.strong_dn) + _blobs(
+        dark, under_max, "dark", s.min_area_px, s.strong_dn
     )
     reason = f"{len(blobs)} deviation(s)" if blobs else "no deviation"
     return CompareResult(reg, False, reason, tuple(blobs), {"bright": bright, "dark": dark})
