@@ -44,6 +44,7 @@ def _phase(ref: np.ndarray, img: np.ndarray) -> tuple[float, float, float]:
 
 
 WINDOW_PX = 256
+COARSE = 4  # the coarse search's reduction factor
 
 
 def _textured_window(grey: np.ndarray, win: int) -> tuple[int, int]:
@@ -82,7 +83,7 @@ class Template:
         grey = to_grey(reference)
         h, w = grey.shape
         small = (
-            cv2.resize(grey, (w // 4, h // 4), interpolation=cv2.INTER_AREA)
+            cv2.resize(grey, (w // COARSE, h // COARSE), interpolation=cv2.INTER_AREA)
             if min(h, w) >= 128
             else None
         )
@@ -106,7 +107,7 @@ def register(reference: np.ndarray | Template, image: np.ndarray) -> Registratio
         # Reduce before converting to grey: resizing 8-bit RGB is cheaper than float grey.
         small = to_grey(cv2.resize(image, tpl.small.shape[::-1], interpolation=cv2.INTER_AREA))
         cdx, cdy, _ = _phase(tpl.small, small)
-        cdx, cdy = 4 * cdx, 4 * cdy
+        cdx, cdy = COARSE * cdx, COARSE * cdy
     else:
         cdx = cdy = 0.0
     # Fine: the template's most textured window against the image window moved by the coarse
@@ -119,14 +120,74 @@ def register(reference: np.ndarray | Template, image: np.ndarray) -> Registratio
     ref_win = ref[y0 : y0 + win, x0 : x0 + win]
     fdx, fdy, response = _phase(ref_win, img_win)
     dx, dy = ix0 - x0 + fdx, iy0 - y0 + fdy
-    refined = _ecc(ref, image, (x0, y0, win), dx, dy)
-    if refined is None:
+    # A structured-light pattern is periodic: on the 4x reduced image it aliases, the coarse
+    # shift can be a whole coarse pixel off, and the fine peak then sits on an alias of the
+    # pattern one coarse pixel (4 px) away. So ECC refines several starts -- the estimate, its
+    # neighbours one coarse pixel away, and the identity (a fixtured part barely moves) -- and
+    # the best correlation wins (tests/test_vision_register_alias.py holds the real case).
+    # ECC costs ~4 ms a start (mostly set-up), so a cheap correlation of the window at each
+    # start ranks them and ECC refines the best two: an alias is a different basin, and a
+    # start in the right one already correlates better (by 0.01-0.03 on the real case).
+    starts = sorted(
+        _starts(dx, dy, COARSE), key=lambda c: -_ncc_at(ref_win, image, (x0, y0, win), *c)
+    )
+    best: tuple[float, float, float] | None = None
+    for sx0, sy0 in starts[:2]:
+        refined = _ecc(ref, image, (x0, y0, win), sx0, sy0)
+        if refined is not None and (best is None or refined[2] > best[2]):
+            best = refined
+    if best is None:
         return Registration(dx_px=dx, dy_px=dy, quality=min(1.0, response))
-    return Registration(*refined)
+    return Registration(*best)
+
+
+def _ncc_at(
+    ref_win: np.ndarray, img: np.ndarray, window: tuple[int, int, int], dx: float, dy: float
+) -> float:
+    """Correlation coefficient of the reference window and the image sampled at the shift."""
+    x0, y0, win = window
+    h, w = img.shape[:2]
+    ox = int(np.clip(x0 + np.floor(dx) - 1, 0, max(0, w - win - 3)))
+    oy = int(np.clip(y0 + np.floor(dy) - 1, 0, max(0, h - win - 3)))
+    crop = to_grey(img[oy : oy + win + 3, ox : ox + win + 3])
+    m = np.array([[1, 0, x0 + dx - ox], [0, 1, y0 + dy - oy]], dtype=np.float32)
+    moved = cv2.warpAffine(
+        crop,
+        m,
+        (win, win),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    a = ref_win - float(ref_win.mean())
+    b = moved - float(moved.mean())
+    denom = float(np.sqrt(float(np.vdot(a, a)) * float(np.vdot(b, b))))
+    return float(np.vdot(a, b)) / denom if denom > 0 else -1.0
+
+
+def _starts(dx: float, dy: float, step: int) -> list[tuple[float, float]]:
+    """ECC starts: the estimate, one coarse pixel either way per axis, and the identity;
+    starts closer than a pixel to one already listed are dropped (ECC would merge them)."""
+    cands = [
+        (dx, dy),
+        (dx, dy - step),
+        (dx, dy + step),
+        (dx - step, dy),
+        (dx + step, dy),
+        (0.0, 0.0),
+    ]
+    out: list[tuple[float, float]] = []
+    for c in cands:
+        if all(np.hypot(c[0] - o[0], c[1] - o[1]) >= 1.0 for o in out):
+            out.append(c)
+    return out
 
 
 def _ecc(
-    ref: np.ndarray, img: np.ndarray, window: tuple[int, int, int], dx: float, dy: float
+    ref: np.ndarray,
+    img: np.ndarray,
+    window: tuple[int, int, int],
+    dx: float,
+    dy: float,
 ) -> tuple[float, float, float] | None:
     """ECC refinement on the window; None where it does not converge."""
     x0, y0, win = window
