@@ -86,7 +86,7 @@ def covered_faces(recipe: Recipe) -> np.ndarray:
     study = _recipe_path(recipe, str(plan.get("study", "docs/study/success.csv")))
     part = parts.load_part(mesh_path(recipe))
     maps = admissible.success_maps(
-        admissible.read_study_rows(study),
+        admissible.read_study_rows(study, admissible.rate_column(int(plan.get("detect_dn", 1)))),
         recipe.part.material,
         recipe.pattern.kind,
         plan.get("defects"),

@@ -29,7 +29,13 @@ import yaml
 
 from cell import compose
 from cell.hal import PATTERN_KINDS
-from cell.planning.admissible import DEFAULT_CHI, pick_map, read_study_rows, success_maps
+from cell.planning.admissible import (
+    DEFAULT_CHI,
+    pick_map,
+    rate_column,
+    read_study_rows,
+    success_maps,
+)
 from cell.planning.ordering import angular_proxy
 from cell.planning.parts import load_part
 from cell.planning.planner import Plan, PlanSettings, make_plan, uncovered_reasons
@@ -59,6 +65,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rog-mm", type=float, default=None, help="region size (default: best)")
     p.add_argument("--defects", default=None, help="defect kinds to require (default: all)")
     p.add_argument("--aggregate", choices=("mean", "min"), default="mean")
+    p.add_argument(
+        "--detect-dn",
+        type=int,
+        default=1,
+        help="pixel threshold [DN] of the study's success rate to plan with (1: success_rate; "
+        "N: the column success_rate_chiN, e.g. the cell's compare band)",
+    )
     p.add_argument("--coverage", type=float, default=0.999, help="target fraction of the area")
     p.add_argument("--time-limit-s", type=float, default=120.0, help="search safety net")
     p.add_argument("--node-limit", type=int, default=100_000, help="B&B node budget")
@@ -82,7 +95,11 @@ def run(args: argparse.Namespace) -> int:
         part = load_part(args.part)
         defects = tuple(args.defects.split(",")) if args.defects else None
         maps = success_maps(
-            read_study_rows(study), args.material, args.pattern, defects, args.aggregate
+            read_study_rows(study, rate_column(args.detect_dn)),
+            args.material,
+            args.pattern,
+            defects,
+            args.aggregate,
         )
         smap = pick_map(maps, args.threshold, args.rog_mm, args.px_per_mm)
     except (OSError, ValueError) as exc:
@@ -305,6 +322,7 @@ def recipe_dict(
             "tool": "cell plan",
             "px_per_mm": args.px_per_mm,
             "chi": args.threshold,
+            "detect_dn": args.detect_dn,
             "study": str(study),
             "study_sha256_16": digest,
             "study_map": smap.label,

@@ -35,6 +35,19 @@ DEFAULT_CHI = 0.8
 Aggregate = Literal["mean", "min"]
 
 
+def rate_column(detect_dn: int = 1) -> str:
+    """The study CSV's column of success rates at a pixel threshold of ``detect_dn`` DN.
+
+    ``success_rate`` is the study's first threshold (1 DN by default); ``cell study run
+    --chi-dn 1,4,8,16`` adds ``success_rate_chi4`` etc. A cell whose compare needs a defect to
+    clear a noise and variation band of several DN should plan with the column at that band,
+    or the planner claims faces the cell cannot judge (docs/planning.md).
+    """
+    if detect_dn < 1:
+        raise ValueError(f"detect_dn must be >= 1 DN, got {detect_dn}")
+    return "success_rate" if detect_dn == 1 else f"success_rate_chi{detect_dn}"
+
+
 @dataclass(frozen=True)
 class SuccessMap:
     """Success rate on the study grid for one material and lighting configuration."""
@@ -113,8 +126,9 @@ def _axis_weights(grid: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return lo, hi, t
 
 
-def read_study_rows(path: str | Path) -> list[dict[str, str]]:
-    """The rows of a study's success.csv (or success.csv.gz, as docs/study/ keeps it)."""
+def read_study_rows(path: str | Path, column: str = "success_rate") -> list[dict[str, str]]:
+    """The rows of a study's success.csv (or success.csv.gz, as docs/study/ keeps it); each row's
+    ``success_rate`` is taken from ``column`` (see :func:`rate_column`)."""
     path = Path(path)
     if path.suffix == ".gz":
         with gzip.open(path, "rt", newline="") as fh:
@@ -123,9 +137,14 @@ def read_study_rows(path: str | Path) -> list[dict[str, str]]:
         with path.open(newline="") as fh:
             rows = list(csv.DictReader(fh))
     need = {"material", "pattern", "rog_mm", "levels", "px_per_mm", "view_deg", "light_deg"}
-    need |= {"defect", "success_rate"}
+    need |= {"defect", column}
     if rows and not need <= rows[0].keys():
-        raise ValueError(f"{path}: missing columns {sorted(need - rows[0].keys())}")
+        missing = sorted(need - rows[0].keys())
+        hint = " (run the study with --chi-dn to add it)" if column in missing else ""
+        raise ValueError(f"{path}: missing columns {missing}{hint}")
+    if column != "success_rate":
+        for r in rows:
+            r["success_rate"] = r[column]
     return rows
 
 
