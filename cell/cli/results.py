@@ -1,4 +1,9 @@
-"""``cell results``: list the parts in a results store, or export them as CSV."""
+"""``cell results``: list the parts in a results store, export them as CSV, or audit it.
+
+Safe during a shift: while a controller is writing to the store it is opened read-only (parts in
+their cycle show as RUNNING); when no controller is alive, whatever a stopped one left in
+progress is recovered as INCOMPLETE first, as a restarted controller would.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from cell.results.audit import audit
 from cell.results.store import ResultStore
 
 
@@ -14,6 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("store", help="the results folder (holding results.sqlite and images/)")
     p.add_argument("--last", type=int, default=20, help="how many recent parts to list")
     p.add_argument("--csv", metavar="FILE", help="export every part to a CSV file")
+    p.add_argument(
+        "--check", action="store_true", help="audit the store's consistency (exit 1 on a problem)"
+    )
     p.set_defaults(func=run)
 
 
@@ -22,7 +31,23 @@ def run(args: argparse.Namespace) -> int:
     if not (folder / "results.sqlite").exists():
         print(f"cell results: no results.sqlite in {folder}", file=sys.stderr)
         return 2
-    with ResultStore(folder) as store:
+    store = ResultStore(folder)
+    recovered = store.open_for_reading()
+    try:
+        if recovered:
+            print(
+                f"cell results: recovered {len(recovered)} part(s) a stopped controller left in "
+                "progress (now INCOMPLETE)",
+                file=sys.stderr,
+            )
+        if store.read_only:
+            print("cell results: a controller is writing; read-only view", file=sys.stderr)
+        if args.check:
+            problems = audit(store)
+            for line in problems:
+                print(line)
+            print(f"{len(store.parts())} part(s), {len(problems)} problem(s)")
+            return 1 if problems else 0
         if args.csv:
             n = store.export_csv(args.csv)
             print(f"exported {n} part(s) to {args.csv}")
@@ -36,4 +61,6 @@ def run(args: argparse.Namespace) -> int:
                 f"{r.id:>6} {r.serial:>8} {recipe:<18} {r.verdict or 'RUNNING':<10} {cyc:>8}  "
                 f"{r.reason or ''}"
             )
+    finally:
+        store.close()
     return 0

@@ -5,12 +5,21 @@ completed in one transaction when it ends. On opening, :meth:`ResultStore.recove
 part still in progress INCOMPLETE with the reason, so after any crash each record is either
 complete or INCOMPLETE — never silently missing or OK. Images are written to a temporary name
 and renamed, so a PNG on disk is always whole.
+
+One writer: the controller that opens a store holds an exclusive ``flock`` on ``writer.lock``
+for as long as it is open (the kernel drops it when the process dies, however it dies). Only the
+holder may recover, so a reader (``cell results`` during a shift) never marks a live cycle
+INCOMPLETE; :meth:`ResultStore.open_for_reading` recovers when no writer is alive and otherwise
+opens the database read-only.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import fcntl
 import json
+import os
 import sqlite3
 import threading
 import time
@@ -79,21 +88,75 @@ class PartRow:
     timings: str | None
 
 
+class StoreBusy(RuntimeError):
+    """Another live process holds the store's writer lock."""
+
+
 class ResultStore:
     """One store per cell: ``DIR/results.sqlite`` and ``DIR/images/``."""
 
     def __init__(self, directory: str | Path) -> None:
         self.dir = Path(directory)
         self._db: sqlite3.Connection | None = None
+        self._writer_fd: int | None = None
+        self.read_only = False
         # The engine writes from worker threads and the event loop alike: one connection shared
         # across threads, every transaction under this lock.
         self._lock = threading.RLock()
 
     # ----------------------------------------------------------------- lifecycle
-    def open(self) -> list[int]:
-        """Open (creating if needed) and recover; returns the ids of recovered parts."""
+    def open(self, lock_wait_s: float = 5.0) -> list[int]:
+        """Open as the store's one writer (creating it if needed) and recover; returns the ids
+        of recovered parts. :class:`StoreBusy` when another live process holds the writer lock
+        after ``lock_wait_s`` (a ``cell results`` listing holds it only for a moment)."""
         self.dir.mkdir(parents=True, exist_ok=True)
         (self.dir / "images").mkdir(exist_ok=True)
+        deadline = time.monotonic() + lock_wait_s
+        while not self._take_writer_lock():
+            if time.monotonic() >= deadline:
+                raise StoreBusy(f"another process is writing to the result store {self.dir}")
+            time.sleep(0.1)
+        try:
+            self._connect_writer()
+            return self.recover()
+        except BaseException:
+            self.close()
+            raise
+
+    def open_for_reading(self) -> list[int]:
+        """Open to read: as the writer (recovering what a dead controller left in progress) when
+        no writer is alive, otherwise read-only so a live cycle is left alone. Returns the ids
+        of recovered parts (none when read-only)."""
+        if not (self.dir / "results.sqlite").exists():
+            raise FileNotFoundError(self.dir / "results.sqlite")
+        if self._take_writer_lock():
+            try:
+                self._connect_writer()
+                return self.recover()
+            except BaseException:
+                self.close()
+                raise
+        uri = (self.dir / "results.sqlite").resolve().as_uri() + "?mode=ro"
+        self._db = sqlite3.connect(
+            uri, uri=True, isolation_level=None, timeout=10, check_same_thread=False
+        )
+        self.read_only = True
+        return []
+
+    def _take_writer_lock(self) -> bool:
+        try:
+            fd = os.open(self.dir / "writer.lock", os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        except PermissionError:  # a store on read-only media: nobody can be writing to it
+            return False
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return False
+        self._writer_fd = fd
+        return True
+
+    def _connect_writer(self) -> None:
         db = sqlite3.connect(
             self.dir / "results.sqlite", isolation_level=None, timeout=10, check_same_thread=False
         )
@@ -106,12 +169,15 @@ class ResultStore:
             (str(SCHEMA_VERSION),),
         )
         self._db = db
-        return self.recover()
 
     def close(self) -> None:
         if self._db is not None:
             self._db.close()
             self._db = None
+        if self._writer_fd is not None:
+            os.close(self._writer_fd)  # releases the flock
+            self._writer_fd = None
+        self.read_only = False
 
     def __enter__(self) -> ResultStore:
         self.open()
@@ -127,17 +193,30 @@ class ResultStore:
         return self._db
 
     def recover(self) -> list[int]:
-        rows = self.db.execute("SELECT id FROM parts WHERE verdict IS NULL").fetchall()
-        ids = [int(r[0]) for r in rows]
-        if ids:
-            with self._tx():
+        """Mark every part left in progress INCOMPLETE (saying how many of its captures were
+        stored) and delete half-written PNGs. Only the writer may do this."""
+        if self._writer_fd is None:
+            raise RuntimeError("only the store's writer may recover it")
+        with self._tx():
+            rows = self.db.execute(
+                "SELECT p.id, COUNT(c.id) FROM parts p LEFT JOIN captures c ON c.part_id = p.id"
+                " WHERE p.verdict IS NULL GROUP BY p.id"
+            ).fetchall()
+            now = time.time()
+            for pid, stored in rows:
                 self.db.execute(
-                    "UPDATE parts SET verdict='INCOMPLETE', finished_at=?, reason="
-                    "'controller stopped during the cycle (recovered at start-up)' "
-                    "WHERE verdict IS NULL",
-                    (time.time(),),
+                    "UPDATE parts SET verdict='INCOMPLETE', finished_at=?, reason=? WHERE id=?",
+                    (
+                        now,
+                        "controller stopped during the cycle (recovered at start-up; "
+                        f"{stored} capture(s) stored)",
+                        pid,
+                    ),
                 )
-        return ids
+        for tmp in (self.dir / "images").glob("*/*.tmp.png"):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+        return [int(r[0]) for r in rows]
 
     # ----------------------------------------------------------------- writing
     def begin_part(
