@@ -49,6 +49,7 @@ from cell.recipe.plan import Limits, compile_plan
 from cell.recipe.schema import load_recipe
 from cell.results.report import SeededDefect, ShiftPart, write_report
 from cell.results.store import ResultStore
+from cell.results.timing import headline, stage_timings, table
 from cell.status import CellStatus
 
 log = logging.getLogger(__name__)
@@ -194,8 +195,15 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
             controller.shutdown()
             await asyncio.gather(runner, return_exceptions=True)
             store.close()
-        report = _report(out, manifest, done, status, recipe, opts, time.monotonic() - t_start)
-        return report
+        reader = ResultStore(out / "store")
+        reader.open_for_reading()
+        try:
+            timing = stage_timings(reader)
+        finally:
+            reader.close()
+        print(table(timing), flush=True)
+        seconds = time.monotonic() - t_start
+        return _report(out, manifest, done, status, recipe, opts, seconds, timing)
     finally:
         for d in reversed(devices):
             with contextlib.suppress(Exception):
@@ -287,6 +295,7 @@ def _report(
     recipe: Any,
     opts: ShiftOptions,
     seconds: float,
+    timing: list[Any],
 ) -> dict[str, Any]:
     truth = {int(p["serial"]): p["truth"] for p in manifest}
     results = {r.serial: r for r in status.history}
@@ -324,7 +333,7 @@ def _report(
         "robot_speed": opts.robot_speed,
         "seconds": round(seconds, 1),
     }
-    path = write_report(parts, out, meta)
+    path = write_report(parts, out, meta, [t.to_dict() for t in timing])
     summary = json.loads((out / "summary.json").read_text())
     return {
         **{
@@ -340,6 +349,7 @@ def _report(
             )
         },
         "escapes": summary["escapes"],
+        **headline(timing),
         "report": str(path),
         "options": asdict(opts) | {"recipe": str(opts.recipe), "out": str(opts.out)},
     }

@@ -5,7 +5,8 @@ one :class:`ShiftPart` per part with its seeded truth, the cell's verdict, the b
 sent it to and the defects the cell reported (positions on the part in mm where known).
 
 Figures: confusion matrix (truth good/defective x verdict OK/NOK/INCOMPLETE), detection rate by
-defect kind and by size, false-reject rate, cycle-time distribution.
+defect kind and by size, false-reject rate, cycle-time distribution, and (given the rows of
+:func:`cell.results.timing.stage_timings`) where a capture's time goes against the targets.
 """
 
 from __future__ import annotations
@@ -176,12 +177,47 @@ def _pct(x: float | None) -> str:
     return "n/a" if x is None else f"{100 * x:.1f}%"
 
 
-def write_report(parts: list[ShiftPart], out: Path, meta: dict[str, Any]) -> Path:
-    """Write DIR/report.html, DIR/shift.png and DIR/summary.json; returns the HTML path."""
+def _timing_html(timing: list[dict[str, Any]]) -> str:
+    if not timing:
+        return ""
+
+    def ms(v: float | None) -> str:
+        return "-" if v is None else f"{v:.1f}"
+
+    def verdict(r: dict[str, Any]) -> str:
+        if not r["n"]:
+            return "not recorded"
+        return {True: "met", False: "<b>missed</b>", None: ""}[r["met"]]
+
+    rows = "".join(
+        f"<tr><td>{html.escape(r['label'])}</td><td>{r['n']}</td><td>{ms(r['median_ms'])}</td>"
+        f"<td>{ms(r['p95_ms'])}</td><td>{ms(r['max_ms'])}</td><td>{ms(r['target_ms'])}</td>"
+        f"<td>{verdict(r)}</td></tr>"
+        for r in timing
+    )
+    return (
+        "<h2>Time per capture</h2><p>From the store's timings; a per-cycle timing is its mean "
+        "over the cycle's captures. A target is met when the p95 is within it.</p><table><tr>"
+        "<th>stage</th><th>n</th><th>median [ms]</th><th>p95 [ms]</th><th>max [ms]</th>"
+        f"<th>target [ms]</th><th></th></tr>{rows}</table>"
+    )
+
+
+def write_report(
+    parts: list[ShiftPart],
+    out: Path,
+    meta: dict[str, Any],
+    timing: list[dict[str, Any]] | None = None,
+) -> Path:
+    """Write DIR/report.html, DIR/shift.png and DIR/summary.json; returns the HTML path.
+    ``timing``: :meth:`cell.results.timing.StageTiming.to_dict` rows, if known."""
     out.mkdir(parents=True, exist_ok=True)
     s = summarise(parts)
     figures = _figures(parts, s, out)
-    (out / "summary.json").write_text(json.dumps({**s.to_dict(), "meta": meta}, indent=2))
+    summary = {**s.to_dict(), "meta": meta}
+    if timing is not None:
+        summary["timing_per_capture"] = timing
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
     e = html.escape
     rows = "\n".join(
         f"<tr class='{e(p.verdict)}'><td>{p.serial}</td><td>"
@@ -216,6 +252,7 @@ tr.INCOMPLETE td{{background:#ffd}} .big td{{font-size:1.2em}}</style></head><bo
 <tr><td>mean cycle time</td><td>{"n/a" if s.mean_cycle_s is None else f"{s.mean_cycle_s:.2f} s"}</td></tr>
 </table>
 {"".join(f'<p><img src="{e(f)}" style="max-width:100%"></p>' for f in figures)}
+{_timing_html(timing or [])}
 <h2>Detection by kind and size</h2><table><tr><th>group</th><th>found/seeded</th><th>rate</th></tr>{kinds}</table>
 <h2>Parts</h2>
 <table><tr><th>serial</th><th>seeded</th><th>verdict</th><th>bin</th><th>cycle [s]</th><th>reason</th><th></th></tr>
