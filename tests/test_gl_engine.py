@@ -245,13 +245,15 @@ def test_screen_images_match_numpy_reference_statistically(mat):
 
 # ------------------------------------------------------------------ cheap and full paths
 
+# The cheap path is chosen only where the relief's parallax (shift and warp of the walls,
+# plate.needs_parallax) is below 1/256: a near-telecentric camera (5000 mm) at normal view.
 CHEAP_SCENES = [
     Scene(view_deg=0, light_deg=0, px_per_mm=1.0, defects=Defects("crater"),
-          lighting=Lighting("linear-x", 0.6, 10)),
-    Scene(view_deg=0, light_deg=1, px_per_mm=1.0, defects=Defects("crack"),
-          lighting=Lighting("interlaced-xy", 0.6, 20)),
-    Scene(view_deg=1, light_deg=1, px_per_mm=1.0, defects=Defects("crater"), emitter="screen",
-          lighting=Lighting("linear-x", 0.6, 10)),
+          lighting=Lighting("linear-x", 0.6, 10), camera_distance_mm=5000.0),
+    Scene(view_deg=0, light_deg=0.1, px_per_mm=1.0, defects=Defects("crack"),
+          lighting=Lighting("interlaced-xy", 0.6, 20), camera_distance_mm=5000.0),
+    Scene(view_deg=0.05, light_deg=1, px_per_mm=1.0, defects=Defects("crater"), emitter="screen",
+          lighting=Lighting("linear-x", 0.6, 10), camera_distance_mm=5000.0),
 ]  # fmt: skip
 
 

@@ -257,6 +257,7 @@ def test_plate_agrees_with_the_study_plate_engine(gl, material, kind, view, ligh
     same camera, same irradiance and exposure, same BRDF and defects."""
     from sim.camera import plate
     from sim.camera.numpy_engine import NumpyEngine
+    from sim.camera.quality import Quality
     from sim.camera.scene import MATERIALS, Defects, Lighting, Scene
 
     study = Scene(
@@ -267,7 +268,9 @@ def test_plate_agrees_with_the_study_plate_engine(gl, material, kind, view, ligh
         light_deg=light,
         px_per_mm=5.0,
     )
-    ref = NumpyEngine(quality="standard").render(study)
+    # The twin samples the relief per sub-sample (2 x 2 at standard); so does this reference
+    # (the plate preset's defect-pitch strata are not in the mesh twin).
+    ref = NumpyEngine(quality=Quality("standard-2x2", 2, True, 64)).render(study)
     cam = plate.camera(study)
     w, h = cam.width_px, cam.height_px
     far = 1e5  # a projector this far is collimated over the plate to 6e-5 rad

@@ -5,7 +5,9 @@ shaded in one fragment shader (sim/camera/shaders/camera.frag): each pixel casts
 rays (the quality preset's ``supersample``), meets the planar plate analytically, evaluates the
 defect height field and its normals (ray-marching it where parallax matters), and integrates the
 pattern over each sub-sample's footprint from a summed-area table (``prefilter``) or samples the
-screen through the specular lobe (``lobe_samples``). Output is float32 linear radiance x exposure
+screen through the specular lobe (``lobe_samples``). With ``defect_pitch_mm`` the n x n rays see
+the flat plate and each defect near the pixel is added from its own strata at that pitch
+(sim/camera/defect_sampling.py describes the split; the shader repeats it). Output is float32 linear radiance x exposure
 read back from an RGBA32F framebuffer. How the shader is installed into pyrender and what it
 costs: docs/camera-gl.md.
 
@@ -95,6 +97,8 @@ class GlEngine:
         }
         if q.prefilter:
             d["PREFILTER_ON"] = 1
+        if q.defect_pitch_mm > 0:
+            d["DEFECT_PITCH_MM"] = f"{float(q.defect_pitch_mm)!r}"
         if self.g == "smith":
             d["G_SMITH"] = 1
         if probe:

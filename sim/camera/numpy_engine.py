@@ -13,7 +13,8 @@ and parallax), and its radiance is the Cook-Torrance BRDF (:mod:`sim.optics`) ti
   sub-sample) and the diffuse term cosine-sampled with as many points.
 
 The pixel's value is the mean of its sub-samples (a box filter over the pixel), times the
-scene's exposure. Outside the plate the background is black. docs/camera-physics.md has the
+scene's exposure. With ``Quality.defect_pitch_mm`` the sub-samples see the flat plate and each
+defect's change is added from strata at that pitch (:mod:`sim.camera.defect_sampling`). Outside the plate the background is black. docs/camera-physics.md has the
 model, its conventions and what the cheap path omits.
 """
 
@@ -26,9 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim import optics
-from sim.camera import plate
+from sim.camera import defect_sampling, plate
 from sim.camera.quality import Quality, resolve
-from sim.camera.scene import Scene
+from sim.camera.scene import Defects, Scene
 
 PathChoice = Literal["auto", "cheap", "full"]
 # Sub-samples (x lobe samples) per chunk: bounds memory to a few hundred MB at most.
@@ -118,17 +119,54 @@ class NumpyEngine:
 
     def render(self, scene: Scene) -> NDArray[np.float32]:
         w, h = plate.image_size(scene)
-        sub = self.quality.supersample
-        per_row = w * sub * sub * (self.quality.lobe_samples if scene.emitter == "screen" else 1)
+        q = self.quality
+        sub = q.supersample
+        per_row = w * sub * sub * (q.lobe_samples if scene.emitter == "screen" else 1)
         step = max(1, _CHUNK_SAMPLES // max(per_row, 1))
-        full = self.uses_full_path(scene)
-        ctx = _Context(scene, self, full)
-        out = np.zeros((h, w, 3), dtype=np.float32)
+        # Defect-footprint supersampling (sim.camera.defect_sampling): the n x n sub-samples
+        # see the flat plate, the defects are added at their own pitch.
+        split = defect_sampling.active(scene, q.defect_pitch_mm)
+        main = scene.with_(defects=Defects("none")) if split else scene
+        ctx = _Context(main, self, self.uses_full_path(main))
+        out: NDArray = np.zeros((h, w, 3))
         for r0 in range(0, h, step):
-            rays = plate.camera_rays(scene, sub, rows=slice(r0, min(h, r0 + step)))
+            rays = plate.camera_rays(main, sub, rows=slice(r0, min(h, r0 + step)))
             rad = ctx.shade(rays)  # (rows, W, S, 3)
-            out[r0 : r0 + rad.shape[0]] = (rad.mean(axis=2) * scene.exposure).astype(np.float32)
-        return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+            out[r0 : r0 + rad.shape[0]] = rad.mean(axis=2) * scene.exposure
+        if split:
+            out = np.maximum(out + self._defect_term(scene, ctx) * scene.exposure, 0.0)
+        return np.nan_to_num(out.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+
+    def _defect_term(self, scene: Scene, flat: _Context) -> NDArray:
+        """(H, W, 3) sum over each pixel's defect strata of (L_def - L_flat) x stratum area."""
+        w, h = plate.image_size(scene)
+        q = self.quality
+        st = defect_sampling.strata(scene, q.supersample, q.defect_pitch_mm)
+        ctx = _Context(scene, self, self.uses_full_path(scene))
+        out = np.zeros((h, w, 3))
+        step = max(1, _CHUNK_SAMPLES // (q.lobe_samples if scene.emitter == "screen" else 1))
+        for k0 in range(0, len(st), step):
+            k = slice(k0, min(len(st), k0 + step))
+            d = defect_sampling.directions(scene, st.u[k], st.v[k])
+            p0, hit = plate.intersect_plane(plate.camera(scene).origin_mm, d)
+            sel = np.nonzero(hit & defect_sampling.in_own_box(_slice(st, k), p0))[0]
+            if len(sel) == 0:
+                continue
+            su, sv = st.su[k][sel], st.sv[k][sel]
+            key = _DEFECT_KEY + k0
+            delta = ctx.shade_dirs(d[sel], su, sv, key) - flat.shade_dirs(d[sel], su, sv, key)
+            np.add.at(out, (st.row[k][sel], st.col[k][sel]), delta * (su * sv)[:, None])
+        return out
+
+
+# Seeds of the screen's lobe rotations on the defect strata: apart from the main sub-samples'.
+_DEFECT_KEY = 1 << 40
+
+
+def _slice(st: defect_sampling.Strata, k: slice) -> defect_sampling.Strata:
+    return defect_sampling.Strata(
+        st.row[k], st.col[k], st.u[k], st.v[k], st.su[k], st.sv[k], st.centre[k], st.half
+    )
 
 
 class _Context:
@@ -153,9 +191,18 @@ class _Context:
         )
 
     def shade(self, rays: plate.Rays) -> NDArray:
-        scene = self.scene
         d = rays.directions.reshape(-1, 3)
-        p0, hit = plate.intersect_plane(rays.origin_mm, d)
+        rad = self.shade_dirs(d, 1.0 / rays.sub, 1.0 / rays.sub, None)
+        return rad.reshape(*rays.directions.shape[:3], 3)
+
+    def shade_dirs(
+        self, d: NDArray, su: NDArray | float, sv: NDArray | float, key: int | None
+    ) -> NDArray:
+        """Radiance (N, 3) along camera rays d (N, 3), each a sample standing for a stratum of
+        su x sv pixels (the pattern's box); ``key`` seeds the screen's lobe rotations (None:
+        by the first valid ray's index, as the main sub-samples are)."""
+        scene = self.scene
+        p0, hit = plate.intersect_plane(plate.camera(scene).origin_mm, d)
         valid = hit & plate.on_plate(scene, p0[:, 0], p0[:, 1])
         rad = np.zeros((len(d), 3))
         if valid.any():
@@ -166,20 +213,24 @@ class _Context:
             nrm = plate.normal(scene.defects, scene.plate_mm, pi[:, 0], pi[:, 1])
             alb = plate.albedo(scene, pi[:, 0], pi[:, 1])
             if scene.emitter == "projector":
-                rad[idx] = self._projector(pi, di, nrm, alb, rays.sub)
+                fu = np.broadcast_to(su, d.shape[:1])[idx]
+                fv = np.broadcast_to(sv, d.shape[:1])[idx]
+                rad[idx] = self._projector(pi, di, nrm, alb, fu, fv)
             else:
-                rad[idx] = self._screen(pi, -di, nrm, alb, idx)
-        return rad.reshape(*rays.directions.shape[:3], 3)
+                rad[idx] = self._screen(pi, -di, nrm, alb, int(idx[0]) if key is None else key)
+        return rad
 
-    def _projector(self, p: NDArray, d: NDArray, nrm: NDArray, alb: NDArray, sub: int):
+    def _projector(
+        self, p: NDArray, d: NDArray, nrm: NDArray, alb: NDArray, fu: NDArray, fv: NDArray
+    ) -> NDArray:
         scene = self.scene
         ell = np.broadcast_to(self.ell, p.shape)
         f = self.brdf(nrm, ell, -d, alb)
         cos_l = np.maximum(_dot(nrm, ell), 0.0)
         q = plate.pattern_point(p, self.ell) if self.full else p[:, :2]
         if self.engine.quality.prefilter:
-            wx, wy = plate.footprint_mm(scene, d, sub)
-            value = self.pattern.box_mean(q[:, 0], q[:, 1], wx, wy)
+            wx, wy = plate.footprint_mm(scene, d, 1)
+            value = self.pattern.box_mean(q[:, 0], q[:, 1], wx * fu, wy * fv)
         else:
             value = self.pattern.lookup(q[:, 0], q[:, 1])
         lit = f * cos_l * scene.irradiance
@@ -214,10 +265,10 @@ class _Context:
             value = self.pattern.lookup(a, b)
         return np.where(seen[..., None], value, 0.0) * (self.scene.irradiance / math.pi)
 
-    def _screen(self, p: NDArray, v: NDArray, nrm: NDArray, alb: NDArray, idx: NDArray):
+    def _screen(self, p: NDArray, v: NDArray, nrm: NDArray, alb: NDArray, key: int):
         m = self.mat
         k = len(self.points)
-        rng = np.random.default_rng([self.engine.seed, int(idx[0])])
+        rng = np.random.default_rng([self.engine.seed, key])
         shift = rng.random((len(p), 2, 2))  # Cranley-Patterson rotations: specular, diffuse
         u = (self.points[None, :, :] + shift[:, None, 0, :]) % 1.0  # (N, K, 2)
         t1, t2 = _frame(nrm)

@@ -281,17 +281,39 @@ def max_view_angle_deg(scene: Scene) -> float:
     return worst
 
 
+def max_slope(defects: Defects) -> float:
+    """An upper bound of |grad h| over the relief (the profiles' steepest slopes)."""
+    if defects.kind == "crater":
+        return DEPTH_MM * math.pi / defects.size_mm
+    if defects.kind == "crack":
+        return math.hypot(
+            DEPTH_MM * math.pi / CRACK_WIDTH_MM, DEPTH_MM * math.pi / (2 * CRACK_TAPER_MM)
+        )
+    return 0.0
+
+
 def needs_parallax(scene: Scene) -> bool:
-    """True when the defects' depth shifts what a pixel sees by more than PARALLAX_FRACTION of
-    a pixel or (projector) of a pattern region: depth x tan(max(view, light)), the view angle
-    being the steepest camera ray over the plate (perspective adds up to 1.6 deg at 300 mm).
-    Flat plates (golden, colour) never need it; the screen's light-side shift is far below its
-    blur, so only the view side counts there."""
+    """True when the full (ray-marched) path changes the image by more than PARALLAX_FRACTION
+    of full scale, by either of two effects of the defects' depth:
+
+    - shift: depth x tan(max(view, light)) against a pixel or (projector) a pattern region,
+      the view angle being the steepest camera ray over the plate (perspective adds up to
+      1.6 deg at 300 mm). The screen's light-side shift is far below its blur, so only the view
+      side counts there;
+    - warp: a wall of slope s seen at angle v covers 1 / (1 - s tan v) of its normal-map image
+      (the wall facing the camera more, the other less), so the share of a pixel each wall's
+      shading gets moves by about s x tan(view). Resolved defects make this visible (a crack's
+      walls are 57 deg steep: 4.6% at a 1.6 deg view); the rule requires s tan(view) below the
+      fraction too, so at 300 mm every plate with relief takes the full path.
+
+    Flat plates (golden, colour) never need it."""
     if not has_relief(scene.defects):
         return False
     view = max_view_angle_deg(scene)
     angle = view if scene.emitter == "screen" else max(view, scene.light_deg)
     if angle >= 90:
+        return True
+    if max_slope(scene.defects) * math.tan(math.radians(view)) > PARALLAX_FRACTION:
         return True
     shift = DEPTH_MM * math.tan(math.radians(angle))
     scale = 1 / scene.px_per_mm

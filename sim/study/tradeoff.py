@@ -30,12 +30,20 @@ from sim.camera import plate
 from sim.camera.scene import Scene
 
 
-def part_mask(scene: Scene, sub: int = 4) -> np.ndarray:
-    """(H, W) True where every one of ``sub`` x ``sub`` sub-sample rays lands on the plate."""
-    rays = plate.camera_rays(scene, sub)
-    p, hit = plate.intersect_plane(rays.origin_mm, rays.directions)
-    on = hit & plate.on_plate(scene, p[..., 0], p[..., 1])
-    return np.asarray(on.all(axis=-1))
+def part_mask(scene: Scene) -> np.ndarray:
+    """(H, W) True where the whole pixel shows the plate: its four corners' rays land on it
+    (the plate's image is convex, so then all of the pixel does). Corners, not sub-sample
+    centres: a pixel with a sliver of background thinner than the sub-samples' spacing would
+    otherwise count as on the part, and its coverage error as the engine's."""
+    cam = plate.camera(scene)
+    w, h = cam.width_px, cam.height_px
+    u = np.arange(w + 1) - w / 2
+    v = h / 2 - np.arange(h + 1)
+    d = cam.forward + (u[None, :, None] * cam.right + v[:, None, None] * cam.up) / cam.focal_px
+    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    p, hit = plate.intersect_plane(cam.origin_mm, d)
+    on = hit & plate.on_plate(scene, p[..., 0], p[..., 1])  # (H + 1, W + 1) corners
+    return np.asarray(on[:-1, :-1] & on[1:, :-1] & on[:-1, 1:] & on[1:, 1:])
 
 
 def rel_rmse(image: np.ndarray, reference: np.ndarray, mask: np.ndarray) -> float:

@@ -7,6 +7,7 @@
 // from the RGBA32F texture u_params (layout: sim/camera/gl/params.py).
 //
 // Compile-time constants (pyrender program-cache defines): SS_N (supersampling per axis),
+// DEFECT_PITCH_MM (defect-footprint supersampling, Quality.defect_pitch_mm; absent when off),
 // LOBE_N (screen lobe samples), MARCH_STEPS and MARCH_STEP_MM (height-field marches),
 // PREFILTER_ON, G_SMITH, EMITTER_SCREEN and FULL_PATH (program variants per scene),
 // BRDF_PROBE (test mode: shade given (N, L, V) per pixel instead of a scene).
@@ -153,13 +154,22 @@ vec3 shade_screen(vec3 x, vec3 N, vec3 V, Mat mt, float albedo, Light lt, Patter
     return (spec + (1.0 - mt.s) * albedo * diff) / float(LOBE_N);
 }
 
-vec3 shade_sample(vec2 uv, vec4 rot, Cam cam, Light lt, Mat mt, Defect df, Pattern pt, float plate)
+// The unit camera ray through image coordinates uv [px from the top-left]; D unnormalised.
+vec3 ray_dir(vec2 uv, Cam cam, out vec3 D)
 {
     float u = uv.x - cam.cx;
     float v = cam.cy - uv.y;
-    vec3 D = cam.fwd * cam.focal + cam.right * u + cam.up * v;
+    D = cam.fwd * cam.focal + cam.right * u + cam.up * v;
+    return D / length(D);
+}
+
+// One sample standing for a stratum of sub_px pixels (the pattern's box), centred at uv.
+vec3 shade_sample(vec2 uv, vec2 sub_px, vec4 rot, Cam cam, Light lt, Mat mt, Defect df,
+                  Pattern pt, float plate)
+{
+    vec3 D;
+    vec3 d = ray_dir(uv, cam, D);
     float dl = length(D);
-    vec3 d = D / dl;
     if (d.z >= -1e-7) return vec3(0.0);
     float t0 = -cam.pos.z / d.z;
     vec3 p = cam.pos + t0 * d;
@@ -196,9 +206,8 @@ vec3 shade_sample(vec2 uv, vec4 rot, Cam cam, Light lt, Mat mt, Defect df, Patte
     float tD = t0 / dl;
     vec3 dpdu = tD * (cam.right - D * (cam.right.z / D.z));
     vec3 dpdv = tD * (cam.up - D * (cam.up.z / D.z));
-    float hs = 0.5 / float(SS_N);
     // (the small shear of off-axis pixels is left out, as in sim.camera.plate.footprint_mm)
-    vec2 half_mm = hs * vec2(abs(dpdu.x), abs(dpdv.y));
+    vec2 half_mm = 0.5 * sub_px * vec2(abs(dpdu.x), abs(dpdv.y));
     E = pattern_box(q, half_mm, pt);
 #else
     E = pattern_point(q, pt);
@@ -206,6 +215,115 @@ vec3 shade_sample(vec2 uv, vec4 rot, Cam cam, Light lt, Mat mt, Defect df, Patte
     return brdf_cos(N, L, V, mt.n, mt.k, mt.m, mt.s, albedo) * u_irradiance * E * cam.exposure;
 #endif
 }
+
+#ifdef DEFECT_PITCH_MM
+// Defect-footprint supersampling (sim/camera/defect_sampling.py, the reference): the part of
+// this pixel inside the image rectangle of each defect box near it, in strata at most
+// DEFECT_PITCH_MM apart on the plate, adds (L_def - L_flat) x stratum area; strata whose plane
+// hit is outside their own defect's box add nothing.
+vec2 box_half(Defect df)
+{
+    if (df.kind == KIND_CRATER) return vec2(0.5 * df.size);
+    if (df.kind == KIND_CRACK) return vec2(0.5 * df.width, 0.5 * df.size);
+    return vec2(0.5 * df.size);  // colour
+}
+
+vec2 to_image(vec3 p, Cam cam)
+{
+    vec3 q = p - cam.pos;
+    float z = dot(q, cam.fwd);
+    return vec2(cam.cx + cam.focal * dot(q, cam.right) / z, cam.cy - cam.focal * dot(q, cam.up) / z);
+}
+
+// mm of plate per pixel along x and y at uv (the ray-plane hit's Jacobian, as shade_sample)
+vec2 mm_per_px(vec2 uv, Cam cam)
+{
+    vec3 D;
+    vec3 d = ray_dir(uv, cam, D);
+    float tD = (-cam.pos.z / d.z) / length(D);
+    vec3 dpdu = tD * (cam.right - D * (cam.right.z / D.z));
+    vec3 dpdv = tD * (cam.up - D * (cam.up.z / D.z));
+    return vec2(abs(dpdu.x), abs(dpdv.y));
+}
+
+vec3 defect_one(vec2 c, vec2 hb, ivec2 px, inout int k, int tile, Cam cam, Light lt, Mat mt,
+                Defect df, Defect plain, Pattern pt, float plate)
+{
+    vec2 q0 = to_image(vec3(c - hb, 0.0), cam), q1 = to_image(vec3(c.x + hb.x, c.y - hb.y, 0.0), cam);
+    vec2 q2 = to_image(vec3(c.x - hb.x, c.y + hb.y, 0.0), cam), q3 = to_image(vec3(c + hb, 0.0), cam);
+    vec2 lo = max(min(min(q0, q1), min(q2, q3)), vec2(px));
+    vec2 hi = min(max(max(q0, q1), max(q2, q3)), vec2(px) + 1.0);
+    vec2 ext = hi - lo;
+    if (ext.x <= 0.0 || ext.y <= 0.0) return vec3(0.0);
+    vec2 per_px = max(vec2(float(SS_N)), mm_per_px(0.5 * (lo + hi), cam) / DEFECT_PITCH_MM);
+    ivec2 n = ivec2(clamp(ceil(ext * per_px - 1e-3), vec2(1.0), vec2(256.0)));
+    vec2 s = ext / vec2(n);
+    vec3 acc = vec3(0.0);
+    for (int j = 0; j < n.y; ++j) {
+        for (int i = 0; i < n.x; ++i) {
+            vec2 uv = lo + (vec2(float(i), float(j)) + 0.5) * s;
+            vec3 D;
+            vec3 d = ray_dir(uv, cam, D);
+            if (d.z >= -1e-7) continue;
+            vec3 p = cam.pos + (-cam.pos.z / d.z) * d;
+            if (any(greaterThan(abs(p.xy - c), hb))) continue;
+#ifdef EMITTER_SCREEN
+            vec4 rot = rotations(px, SS_N * SS_N + k, tile);
+#else
+            vec4 rot = vec4(0.0);
+#endif
+            k += 1;
+            acc += shade_sample(uv, s, rot, cam, lt, mt, df, pt, plate)
+                 - shade_sample(uv, s, rot, cam, lt, mt, plain, pt, plate);
+        }
+    }
+    return acc * (s.x * s.y);
+}
+
+vec3 defect_term(ivec2 px, int tile, Cam cam, Light lt, Mat mt, Defect df, Defect plain,
+                 Pattern pt, float plate)
+{
+    if (df.kind == KIND_NONE) return vec3(0.0);
+    vec2 hb = box_half(df);
+    // the pixel's footprint on the plate (its corners' rays), widened by a box's half sizes
+    vec2 lo = vec2(1e30), hi = vec2(-1e30);
+    bool all_hit = true;
+    for (int b = 0; b < 2; ++b) {
+        for (int a = 0; a < 2; ++a) {
+            vec3 D;
+            vec3 d = ray_dir(vec2(px + ivec2(a, b)), cam, D);
+            if (d.z >= -1e-7) { all_hit = false; continue; }
+            vec2 p = (cam.pos + (-cam.pos.z / d.z) * d).xy;
+            lo = min(lo, p);
+            hi = max(hi, p);
+        }
+    }
+    if (!all_hit) { lo = vec2(-0.5 * plate); hi = vec2(0.5 * plate); }
+    lo -= hb;
+    hi += hb;
+    int k = 0;
+    vec3 acc = vec3(0.0);
+    if (df.npos > 0) {
+        for (int i = 0; i < df.npos; ++i) {
+            vec2 c = texelFetch(u_positions, ivec2(i, df.pos_row), 0).xy;
+            if (all(greaterThanEqual(c, lo)) && all(lessThanEqual(c, hi)))
+                acc += defect_one(c, hb, px, k, tile, cam, lt, mt, df, plain, pt, plate);
+        }
+        return acc;
+    }
+    float pitch = plate / float(df.grid);
+    ivec2 i0 = ivec2(clamp(floor((lo + 0.5 * plate) / pitch), 0.0, float(df.grid - 1)));
+    ivec2 i1 = ivec2(clamp(floor((hi + 0.5 * plate) / pitch), 0.0, float(df.grid - 1)));
+    for (int iy = i0.y; iy <= i1.y; ++iy) {
+        for (int ix = i0.x; ix <= i1.x; ++ix) {
+            vec2 c = (vec2(float(ix), float(iy)) + 0.5) * pitch - 0.5 * plate;
+            if (all(greaterThanEqual(c, lo)) && all(lessThanEqual(c, hi)))
+                acc += defect_one(c, hb, px, k, tile, cam, lt, mt, df, plain, pt, plate);
+        }
+    }
+    return acc;
+}
+#endif
 
 void main()
 {
@@ -236,6 +354,12 @@ void main()
     Defect df = Defect(int(p6.z), p6.w, p9.z, p10.x, p10.z, int(p7.x), int(p9.x), int(p9.y));
     float plate = p7.y;
     Pattern pt = Pattern(int(p7.w), int(p8.x), int(p8.y), p7.z, p8.w, P(t, 11).xyz);
+#ifdef DEFECT_PITCH_MM
+    Defect plain = df;
+    plain.kind = KIND_NONE;  // the n x n sub-samples see the flat plate; defects come after
+#else
+    Defect plain = df;
+#endif
     for (int b = 0; b < SS_N; ++b) {
         for (int a = 0; a < SS_N; ++a) {
             vec2 uv = vec2(px) + (vec2(float(a), float(b)) + 0.5) / float(SS_N);
@@ -244,10 +368,13 @@ void main()
 #else
             vec4 rot = vec4(0.0);
 #endif
-            c += shade_sample(uv, rot, cam, lt, mt, df, pt, plate);
+            c += shade_sample(uv, vec2(1.0 / float(SS_N)), rot, cam, lt, mt, plain, pt, plate);
         }
     }
     c /= float(SS_N * SS_N);
+#ifdef DEFECT_PITCH_MM
+    c += defect_term(px, t, cam, lt, mt, df, plain, pt, plate);
+#endif
 #endif
     // no NaN or Inf may reach an image: NaN fails every comparison and becomes 0
     c = vec3(c.x >= 0.0 ? min(c.x, F32_BIG) : 0.0, c.y >= 0.0 ? min(c.y, F32_BIG) : 0.0,
