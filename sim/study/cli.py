@@ -2,6 +2,7 @@
 
     cell study run --out runs/study-full                   # the full 68,000-image sweep
     cell study run --out runs/s --materials metal --scales 15 --view-deg 0:90:30
+    cell study run --out runs/study2 --chi-dn 1,4,8,16 --report  # rates at 4 thresholds
     cell study report runs/study-full [--to docs/study]
 
 Numeric options take lists or START:STOP:STEP ranges (STOP included when on a step). A run is
@@ -36,6 +37,15 @@ def _names(choices: tuple[str, ...], what: str) -> Callable[[str], tuple[str, ..
             raise argparse.ArgumentTypeError(str(exc)) from None
 
     return parse
+
+
+def _chis(text: str) -> tuple[int, ...]:
+    from sim.study.metric import parse_chis
+
+    try:
+        return parse_chis(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _join(values: tuple[float, ...]) -> str:
@@ -88,6 +98,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="crater,crack,colour (default all; the golden is always rendered)",
     )
     run.add_argument("--quality", choices=tuple(PRESETS), default="standard")
+    run.add_argument(
+        "--chi-dn",
+        type=_chis,
+        default=(1,),
+        metavar="N[,N...]",
+        help="thresholds [DN] a pixel must differ by: success_rate at the first (default 1), "
+        "a success_rate_chi{N} column for each further one (e.g. 1,4,8,16)",
+    )
     run.add_argument("--engine", choices=engine_names(), default="gl")
     run.add_argument(
         "--workers",
@@ -138,7 +156,8 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     print(
         f"study: {sweep.case_count} cases, {sweep.image_count} images, {sweep.row_count} rows "
-        f"-> {args.out / 'success.csv'} (engine {args.engine}, quality {args.quality})",
+        f"-> {args.out / 'success.csv'} (engine {args.engine}, quality {args.quality}, "
+        f"chi {','.join(map(str, args.chi_dn))} DN)",
         file=sys.stderr,
     )
     try:
@@ -150,6 +169,7 @@ def _run(args: argparse.Namespace) -> int:
             workers=args.workers,
             scheduler=args.scheduler,
             progress=not args.no_progress,
+            chi_dn=args.chi_dn,
             **({"max_pixels_per_chunk": args.chunk_pixels} if args.chunk_pixels else {}),
         )
     except ValueError as exc:

@@ -12,6 +12,13 @@ borders can change up to 4 pixels and the raw ratio exceeds 1; at oblique views 
 cover fewer pixels than the estimate and the rate falls with cos(view), as the paper's metric
 intends. ``success_rate`` is the raw ratio clipped to 0..1; ``raw_ratio`` keeps the unclipped
 value.
+
+Which chi: 1 DN (the default) counts any change an ideal 8-bit sensor records. A cell's compare
+step must also reject its own noise and part-to-part variation, so it flags a pixel only when it
+differs from the golden by more than a band of several DN (about 6-12 DN for the camera twin at
+the study's exposure); the study can record rates at further thresholds
+(``cell study run --chi-dn 1,4,8,16``, columns ``success_rate_chi{N}``) so a planner can read the
+column matched to the cell.
 """
 
 from __future__ import annotations
@@ -60,6 +67,35 @@ def different_pixels(golden: np.ndarray, defective: np.ndarray, chi: int = DEFAU
     return int(np.count_nonzero(diff))
 
 
+def different_pixels_at(
+    golden: np.ndarray, defective: np.ndarray, chis: tuple[int, ...]
+) -> list[int]:
+    """:func:`different_pixels` at each threshold of ``chis`` (one difference image)."""
+    if not chis:
+        raise ValueError("need at least one threshold")
+    different_pixels(golden[:0], defective[:0], min(chis))  # the same checks, on no pixels
+    diff = np.abs(golden.astype(np.int32) - defective.astype(np.int32))
+    if diff.ndim == 3:
+        diff = diff.max(axis=-1)
+    return [int(np.count_nonzero(diff >= c)) for c in chis]
+
+
+def parse_chis(text: str) -> tuple[int, ...]:
+    """``"1,4,8,16"`` -> (1, 4, 8, 16): distinct integers >= 1, the first one the main one."""
+    try:
+        chis = tuple(int(t) for t in text.split(",") if t.strip())
+    except ValueError:
+        raise ValueError(f"chi thresholds must be integers [DN], got {text!r}") from None
+    if not chis or min(chis) < 1 or len(set(chis)) != len(chis):
+        raise ValueError(f"chi thresholds must be distinct integers >= 1 DN, got {text!r}")
+    return chis
+
+
+def rate(diff_pixels: int, expected: float) -> float:
+    """The success rate of a count of different pixels: clipped to 0..1."""
+    return min(max(diff_pixels / expected, 0.0), 1.0)
+
+
 def success(
     golden: np.ndarray,
     defective: np.ndarray,
@@ -73,4 +109,4 @@ def success(
     n = different_pixels(golden, defective, chi)
     expected = expected_defect_pixels(area_mm2, px_per_mm, count)
     raw = n / expected
-    return Success(n, expected, raw, min(max(raw, 0.0), 1.0))
+    return Success(n, expected, raw, rate(n, expected))

@@ -145,6 +145,42 @@ def _pivot(
     return _table(["", *(str(c) for c in cols), "all"], body)
 
 
+def chi_columns(rows: list[Row], runs: list[dict[str, Any]]) -> list[tuple[int, str]]:
+    """(chi, column) of the table's thresholds: success_rate at the runs' first chi (1 DN for
+    runs before --chi-dn), then each success_rate_chi{N} column."""
+    first = int(runs[-1].get("chi_dn", [1])[0]) if runs else 1
+    extra = [c for c in (rows[0] if rows else {}) if c.startswith(results.CHI_PREFIX)]
+    ordered = sorted(((int(c[len(results.CHI_PREFIX) :]), c) for c in extra), key=lambda t: t[0])
+    return [(first, "success_rate"), *ordered]
+
+
+def _chi_section(rows: list[Row], runs: list[dict[str, Any]]) -> list[str]:
+    chis = chi_columns(rows, runs)
+    if len(chis) < 2:
+        return []
+    keys = ["material", "defect", "px_per_mm"]
+    means = {col: mean_by(rows, keys, col) for _, col in chis}
+    groups = sorted(
+        means["success_rate"],
+        key=lambda k: (k[0], STUDY_DEFECTS.index(k[1]) if k[1] in STUDY_DEFECTS else 9, k[2]),
+    )
+    return [
+        "## By threshold chi [DN] a pixel must differ by (mean over patterns and angles)",
+        "",
+        "The cell's compare flags a pixel only beyond its noise and variation band (about "
+        "6-12 DN for the camera twin), so the column near that band is the one to plan with.",
+        "",
+        _table(
+            ["material", "defect", "px/mm", *(f"chi {c}" for c, _ in chis)],
+            (
+                [k[0], k[1], f"{k[2]:g}", *(_pct(means[col][k][0]) for _, col in chis)]
+                for k in groups
+            ),
+        ),
+        "",
+    ]
+
+
 def summary_markdown(rows: list[Row], runs: list[dict[str, Any]]) -> str:
     engines = sorted({f"{r['engine']}/{r['quality']}" for r in rows})
     out = [
@@ -240,28 +276,37 @@ def summary_markdown(rows: list[Row], runs: list[dict[str, Any]]) -> str:
         ),
         "",
     ]
+    out += _chi_section(rows, runs)
     return "\n".join(out)
 
 
 def write_aggregate(rows: list[Row], path: Path) -> Path:
+    """Per configuration: n, mean/min/max success and the share >= 80 %, then the mean at each
+    further threshold (``mean_success_chi{N}``) when the table has them."""
     keys = ["material", "pattern", "rog_mm", "levels", "px_per_mm", "defect"]
-    acc: dict[tuple, list[float]] = defaultdict(list)
+    extra = [c for c in (rows[0] if rows else {}) if c.startswith(results.CHI_PREFIX)]
+    acc: dict[tuple, list[list[float]]] = defaultdict(list)
     for r in rows:
-        acc[tuple(r[k] for k in keys)].append(float(r["success_rate"]))
+        acc[tuple(r[k] for k in keys)].append([float(r[c]) for c in ("success_rate", *extra)])
     with path.open("w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
-        w.writerow([*keys, "n", "mean_success", "min_success", "max_success", "share_seen_80"])
+        w.writerow(
+            [*keys, "n", "mean_success", "min_success", "max_success", "share_seen_80"]
+            + [f"mean_{c[len('success_rate_') :].replace('chi', 'success_chi')}" for c in extra]
+        )
         for k, v in sorted(acc.items()):
             a = np.asarray(v)
+            s = a[:, 0]
             w.writerow(
                 [
                     *k,
-                    len(a),
-                    f"{a.mean():.6f}",
-                    f"{a.min():.6f}",
-                    f"{a.max():.6f}",
-                    f"{np.mean(a >= DETECTED):.6f}",
+                    len(s),
+                    f"{s.mean():.6f}",
+                    f"{s.min():.6f}",
+                    f"{s.max():.6f}",
+                    f"{np.mean(s >= DETECTED):.6f}",
                 ]
+                + [f"{a[:, i + 1].mean():.6f}" for i in range(len(extra))]
             )
     return path
 

@@ -50,6 +50,28 @@ FLOAT_COLUMNS = frozenset(
     }
 )
 INT_COLUMNS = frozenset({"levels", "diff_pixels", "width_px", "height_px"})
+CHI_PREFIX = "success_rate_chi"  # success_rate_chi8: the success rate at chi = 8 DN
+
+
+def chi_column(chi: int) -> str:
+    return f"{CHI_PREFIX}{int(chi)}"
+
+
+def columns(chis: tuple[int, ...] = (1,)) -> tuple[str, ...]:
+    """A table's columns for thresholds ``chis``: ``success_rate`` holds the first, one
+    ``success_rate_chi{N}`` column each further one (so tables at chi 1 alone keep the old
+    columns exactly)."""
+    return COLUMNS + tuple(chi_column(c) for c in chis[1:])
+
+
+def header(path: Path) -> tuple[str, ...] | None:
+    """The column names of an existing table, None if absent or empty."""
+    if not path.exists() or path.stat().st_size == 0:
+        return None
+    with path.open(newline="") as f:
+        first = f.readline()
+    return tuple(next(csv.reader([first]))) if first.endswith("\n") else None
+
 
 RowKey = tuple[str, str, float, int, float, float, float, str]
 
@@ -78,6 +100,9 @@ def _typed(row: Mapping[str, str]) -> dict[str, Any]:
         out[c] = float(row[c])
     for c in INT_COLUMNS & row.keys():
         out[c] = int(row[c])
+    for c in row:
+        if c.startswith(CHI_PREFIX):
+            out[c] = float(row[c])
     return out
 
 
@@ -134,16 +159,19 @@ def _format(value: Any) -> str:
     return str(value)
 
 
-def append_rows(path: Path, rows: Iterable[Mapping[str, Any]]) -> int:
-    """Append rows in one write (header first if the file is new or empty); returns the count."""
+def append_rows(
+    path: Path, rows: Iterable[Mapping[str, Any]], cols: tuple[str, ...] = COLUMNS
+) -> int:
+    """Append rows in one write (header ``cols`` first if the file is new or empty); returns
+    the count. The caller checks that an existing file has these columns (the runner does)."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     new = not path.exists() or path.stat().st_size == 0
     if new:
-        writer.writerow(COLUMNS)
+        writer.writerow(cols)
     n = 0
     for row in rows:
-        writer.writerow([_format(row[c]) for c in COLUMNS])
+        writer.writerow([_format(row[c]) for c in cols])
         n += 1
     if n or new:
         with path.open("a", newline="") as f:

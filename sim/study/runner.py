@@ -46,6 +46,7 @@ class Chunk:
     cases: tuple[Case, ...]
     engine: str
     quality: str
+    chis: tuple[int, ...] = (metric.DEFAULT_CHI_DN,)  # thresholds [DN]; the first is the main one
 
     @property
     def images(self) -> int:
@@ -104,12 +105,17 @@ def compute_chunk(chunk: Chunk) -> list[dict[str, Any]]:
         full = np.iinfo(golden.dtype).max
         for d in case.defects:
             defective = to_dn(next(images))
-            s = metric.success(
-                golden,
-                defective,
-                area_mm2=plate.defect_area_mm2(d, golden_scene.defects.size_mm),
-                px_per_mm=case.px_per_mm,
+            counts = metric.different_pixels_at(golden, defective, chunk.chis)
+            expected = metric.expected_defect_pixels(
+                plate.defect_area_mm2(d, golden_scene.defects.size_mm), case.px_per_mm
             )
+            s = metric.Success(
+                counts[0], expected, counts[0] / expected, metric.rate(counts[0], expected)
+            )
+            extra = {
+                results.chi_column(c): metric.rate(n, expected)
+                for c, n in zip(chunk.chis[1:], counts[1:], strict=True)
+            }
             rows.append(
                 {
                     "material": case.material,
@@ -132,6 +138,7 @@ def compute_chunk(chunk: Chunk) -> list[dict[str, Any]]:
                     "golden_saturated": float(np.mean(golden.max(axis=-1) >= full))
                     if golden.size
                     else 0.0,
+                    **extra,
                 }
             )
     return rows
@@ -177,6 +184,7 @@ def plan_chunks(
     max_pixels: int = CHUNK_PIXELS,
     max_cases: int = 100,
     seed: int = 0,
+    chis: tuple[int, ...] = (metric.DEFAULT_CHI_DN,),
 ) -> list[Chunk]:
     """Group cases of one material, lighting and scale into chunks of at most ``max_pixels``
     rendered pixels and ``max_cases`` cases, in a seeded shuffled order so the progress bar's
@@ -200,7 +208,7 @@ def plan_chunks(
         if current:
             chunks.append(tuple(current))
     random.Random(seed).shuffle(chunks)
-    return [Chunk(i, g, engine, quality) for i, g in enumerate(chunks)]
+    return [Chunk(i, g, engine, quality, chis) for i, g in enumerate(chunks)]
 
 
 # ----------------------------------------------------------------------------- the run
@@ -256,6 +264,35 @@ def _check_table(rows: list[dict[str, Any]], engine: str, quality: str, path: Pa
         )
 
 
+def _check_chis(path: Path, chis: tuple[int, ...], runs: list[dict[str, Any]]) -> None:
+    """A table is resumed only at the thresholds it was started with: its header names the
+    further ones, runs.jsonl the first (runs before --chi-dn existed used 1 DN)."""
+    want = results.columns(chis)
+    have = results.header(path)
+    if have is not None and have != want:
+        extra = [c for c in have if c.startswith(results.CHI_PREFIX)]
+        raise ValueError(
+            f"{path} has the columns of --chi-dn thresholds {extra or 'none beyond the first'}; "
+            f"this run asks for --chi-dn {','.join(map(str, chis))} "
+            f"(columns {list(want[len(results.COLUMNS) :]) or 'none extra'}). Resume with the "
+            "table's own --chi-dn, or use another --out (rows are never recomputed in place)."
+        )
+    if have is not None:
+        firsts = {int(r.get("chi_dn", [metric.DEFAULT_CHI_DN])[0]) for r in runs}
+        if firsts - {chis[0]}:
+            raise ValueError(
+                f"{path} holds success_rate at chi = {sorted(firsts)} DN; this run's first "
+                f"--chi-dn is {chis[0]}. Use another --out."
+            )
+
+
+def _read_runs(out_dir: Path) -> list[dict[str, Any]]:
+    p = out_dir / RUNS_NAME
+    if not p.exists():
+        return []
+    return [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
+
+
 def run_study(
     sweep: Sweep,
     out_dir: Path,
@@ -267,19 +304,28 @@ def run_study(
     progress: bool = True,
     max_pixels_per_chunk: int = CHUNK_PIXELS,
     on_chunk: Callable[[Chunk, int], None] | None = None,
+    chi_dn: tuple[int, ...] = (metric.DEFAULT_CHI_DN,),
 ) -> RunSummary:
     """Compute every row of ``sweep`` not yet in ``out_dir/success.csv`` and append it.
+
+    ``chi_dn``: thresholds [DN]: ``success_rate`` at the first, a ``success_rate_chi{N}``
+    column for each further one. A table is only resumed with the thresholds it has.
 
     ``on_chunk(chunk, rows_written)`` is called after each chunk is safely on disk (tests use it
     to interrupt a run). Interrupting (Ctrl-C) keeps every finished chunk.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / CSV_NAME
+    chi_dn = tuple(int(c) for c in chi_dn)
+    if not chi_dn or min(chi_dn) < 1 or len(set(chi_dn)) != len(chi_dn):
+        raise ValueError(f"chi thresholds must be distinct integers >= 1 DN, got {chi_dn}")
     existing = results.read_rows(path, repair=True)
     _check_table(existing, engine, quality, path)
+    _check_chis(path, chi_dn, _read_runs(out_dir))
+    cols = results.columns(chi_dn)
     done = {results.row_key(r) for r in existing}
     todo = list(pending_cases(sweep.cases(), done))
-    chunks = plan_chunks(todo, engine, quality, max_pixels_per_chunk)
+    chunks = plan_chunks(todo, engine, quality, max_pixels_per_chunk, chis=chi_dn)
     rows_todo = sum(len(c.defects) for c in todo)
     images = sum(ch.images for ch in chunks)
     started = time.time()
@@ -293,7 +339,7 @@ def run_study(
     def collect(chunk: Chunk, rows: list[dict[str, Any]]) -> None:
         nonlocal written
         fresh = [r for r in rows if results.row_key(r) not in done]
-        written += results.append_rows(path, fresh)
+        written += results.append_rows(path, fresh, cols)
         done.update(results.row_key(r) for r in fresh)
         bar.update(chunk.images)
         if on_chunk is not None:
@@ -315,6 +361,7 @@ def run_study(
             "wall_s": round(wall, 3),
             "engine": engine,
             "quality": quality,
+            "chi_dn": list(chi_dn),
             "workers": workers if workers is not None else default_workers(),
             "scheduler": scheduler,
             "sweep": asdict(sweep),
