@@ -89,7 +89,11 @@ class MitsubaEngine:
         cam = plate.camera(scene)
         T = mi.ScalarTransform4f
         fov_y = math.degrees(2 * math.atan(cam.height_px / 2 / cam.focal_px))
-        target = cam.origin_mm + cam.forward
+        # Aim at the plate's centre, 300 mm away, not at a point 1 mm ahead: look_at runs in
+        # float32, where origin + forward loses ~1e-5 of the direction to rounding (a 0.5 um
+        # misaim on the plate, which moved the craters' glints by 0.007 px against the fast
+        # engines and cost 3 points of rel RMSE at 15 px/mm off-specular).
+        target = cam.origin_mm + scene.camera_distance_mm * cam.forward
         d: dict[str, Any] = {
             "type": "scene",
             "sensor": {

@@ -50,6 +50,7 @@ from sim.camera.sensor import STUDY_EXPOSURE, Sensor
 from sim.study import metric, tradeoff
 
 TARGET = 0.01
+CONVERGED_FAST = Quality("ss8", 8, True, 64, defect_pitch_mm=0.0125)
 GEOMETRIES = {"bright": (30.0, 30.0), "off": (30.0, 60.0)}  # (view_deg, light_deg)
 
 
@@ -96,8 +97,9 @@ def configs(quick: bool) -> tuple[list[Config], list[Config]]:
     gl = {"g": "smith", "full_path": False}
     np_ = {"g": "smith", "path": "cheap"}
     fast = [Config("gl", p, {"quality": p, **gl}) for p in PRESETS]
-    # Where the fast engine converges: 8 x 8 supersamples (projector only: cheap there).
-    fast.append(Config("gl", "ss8", {"quality": Quality("ss8", 8, True, 64), **gl}, ("projector",)))
+    # Where the fast engine converges: 8 x 8 supersamples and defects at a 0.0125 mm pitch
+    # (projector only: cheap there).
+    fast.append(Config("gl", "ss8", {"quality": CONVERGED_FAST, **gl}, ("projector",)))
     # numpy only where it is cheap (its screen model costs seconds per image even at draft).
     numpy_ = [Config("numpy", "draft", {"quality": "draft", **np_})]
     numpy_ += [
@@ -337,7 +339,9 @@ def run_tradeoff(
     if "gl" in engines:
         for p in PRESETS:
             succ += _in_process(success_rates, "gl", p, "v-cavity")
-    converged = Quality("converged", supersample=8, prefilter=True, lobe_samples=256)
+    converged = Quality(
+        "converged", supersample=8, prefilter=True, lobe_samples=256, defect_pitch_mm=0.0125
+    )
     succ += _in_process(success_rates, "numpy", converged, "v-cavity")
     _write_csv(out / "success_vs_quality.csv", succ)
     from sim.study.tradeoff_report import markdown

@@ -134,7 +134,8 @@ def markdown(
             "",
             "Study success rates [%] (8-bit ideal sensor, chi = 1 DN, V-cavity G as in the study) "
             "of projector scenes at each GL preset and the numpy engine converged (8 x 8 "
-            "supersamples): how far the number users act on moves with the preset.",
+            "supersamples, defects at a 0.0125 mm pitch): how far the number users act on moves "
+            "with the preset.",
             "",
             _success(succ),
             "",
