@@ -38,29 +38,37 @@ def small_recipe(tmp_path: Path) -> tuple[Path, int]:
     return path, int(doc["id"])
 
 
-def store_counts(db_path: Path) -> tuple[int, int]:
-    """(finished parts, parts in their cycle), read-only, as an observer would."""
+def store_state(db_path: Path) -> tuple[int, float | None]:
+    """(finished parts, age in s of the cycle in progress or None), read-only, as an observer
+    would read it while the controller writes."""
     if not db_path.exists():
-        return 0, 0
+        return 0, None
     try:
         db = sqlite3.connect(f"{db_path.as_uri()}?mode=ro", uri=True, timeout=1)
         try:
-            done, running = db.execute(
-                "SELECT COUNT(verdict), COUNT(*) - COUNT(verdict) FROM parts"
+            done, started = db.execute(
+                "SELECT COUNT(verdict), MAX(CASE WHEN verdict IS NULL THEN started_at END)"
+                " FROM parts"
             ).fetchone()
         finally:
             db.close()
     except sqlite3.OperationalError:  # created but not initialised yet
-        return 0, 0
-    return int(done), int(running)
+        return 0, None
+    return int(done), None if started is None else time.time() - float(started)
 
 
-def children(pid: int) -> list[int]:
-    out: list[int] = []
+def twin_children(pid: int) -> list[int]:
+    """The ``cell twin`` processes ``pid`` started."""
+    kids: list[int] = []
     for task in Path(f"/proc/{pid}/task").iterdir():
         with contextlib.suppress(OSError):
-            out += [int(c) for c in (task / "children").read_text().split()]
-    return out
+            kids += [int(c) for c in (task / "children").read_text().split()]
+    twins = []
+    for kid in kids:
+        with contextlib.suppress(OSError):
+            if b"\0twin\0" in Path(f"/proc/{kid}/cmdline").read_bytes():
+                twins.append(kid)
+    return twins
 
 
 def alive(pid: int) -> bool:
@@ -104,13 +112,14 @@ def test_killed_controller_leaves_a_consistent_store(tmp_path: Path) -> None:
     try:
         deadline = time.monotonic() + 100
         while True:
-            done, running = store_counts(out / "store" / "results.sqlite")
-            if done >= 1 and running >= 1:
+            # Kill early in a cycle (it lasts seconds), so the part is surely still in it.
+            done, age_s = store_state(out / "store" / "results.sqlite")
+            if done >= 1 and age_s is not None and age_s < 1.0:
                 break
             assert line.poll() is None, (tmp_path / "line.log").read_text()[-3000:]
             assert time.monotonic() < deadline, "no part finished and another begun in 100 s"
             time.sleep(0.1)
-        twins = children(line.pid)
+        twins = twin_children(line.pid)
         assert len(twins) == 3  # PLC, screen and robot twins
         line.send_signal(signal.SIGKILL)
         assert line.wait(10) == -signal.SIGKILL

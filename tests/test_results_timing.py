@@ -9,8 +9,9 @@ from cell.results.store import ResultStore
 from cell.results.timing import headline, stage_timings, table
 
 
-def cycle(store, serial, cycle_s, captures, compare_s=None):
-    """One finished part: 0.4 s motion and 0.1 s settle per cycle, ``captures`` exposures."""
+def cycle(store, serial, cycle_s, captures, compare_s=None, storing_s=0.0):
+    """One finished part: 0.4 s motion and 0.1 s settle per cycle, ``captures`` exposures, and
+    ``storing_s`` between the cycle's end and the part's last write."""
     pid = store.begin_part(serial, 1)
     for i, exposure_s in enumerate(captures):
         t = {"capture_s": exposure_s}
@@ -32,6 +33,10 @@ def cycle(store, serial, cycle_s, captures, compare_s=None):
         )
     timings = {"motion_s": 0.4, "settle_s": 0.1, "compare_wait_s": 0.02, "cycle_s": cycle_s}
     store.finish_part(pid, "OK", "clean", cycle_s, timings)
+    with store.db:
+        store.db.execute(
+            "UPDATE parts SET finished_at = started_at + ? WHERE id = ?", (cycle_s + storing_s, pid)
+        )
 
 
 def by_stage(rows):
@@ -55,6 +60,17 @@ def test_overhead_is_what_motion_settle_and_exposure_leave(tmp_path):
     assert rows["settle"].median_ms == pytest.approx(50.0)
     assert rows["wait"].median_ms == pytest.approx(10.0)
     assert rows["compare"].n == 0 and rows["compare"].met is None  # the engine does not say
+    assert rows["store"].values_ms == pytest.approx((0.0, 0.0), abs=1e-3)
+
+
+def test_storing_a_cycle_counts_in_the_overhead_the_line_sees(tmp_path):
+    with ResultStore(tmp_path) as store:
+        cycle(store, 1, 0.92, [0.2, 0.2], storing_s=0.2)  # 10 ms + 100 ms per capture
+        rows = by_stage(stage_timings(store))
+    assert rows["overhead"].median_ms == pytest.approx(10.0) and rows["overhead"].met
+    assert rows["store"].median_ms == pytest.approx(100.0, abs=1e-3)
+    assert rows["overhead_store"].median_ms == pytest.approx(110.0, abs=1e-3)
+    assert rows["overhead_store"].met is False
 
 
 def test_recorded_compare_times_meet_or_miss_their_target(tmp_path):
@@ -67,6 +83,7 @@ def test_recorded_compare_times_meet_or_miss_their_target(tmp_path):
     assert headline(rows) == {
         "overhead_ms_median": 10.0,
         "overhead_ms_p95": 10.0,
+        "overhead_with_store_ms_p95": 10.0,
         "compare_ms_p95": 25.0,
         "compare_wait_ms_p95": 10.0,
     }

@@ -11,6 +11,11 @@ cycle's mean over its captures (one value per part). ``pattern_s`` and ``compare
 are reported when a capture's timings hold them, and as not recorded otherwise.
 
 overhead per capture = (cycle - motion - settle - sum of exposures) / captures.
+
+Storing a cycle (capture PNGs, overlays, rows) happens after the engine's cycle but before the
+verdict goes to the PLC, so the line waits for it too: the part row's span (``finished_at -
+started_at``, from before the cycle to after its last write) minus ``cycle_s`` is reported per
+capture, and the overhead with it against the same target.
 """
 
 from __future__ import annotations
@@ -64,14 +69,13 @@ class StageTiming:
         return None if self.target_ms is None or p95 is None else p95 <= self.target_ms
 
     def to_dict(self) -> dict[str, Any]:
-        r = lambda v: None if v is None else round(v, 2)  # noqa: E731
         return {
             "stage": self.stage,
             "label": self.label,
             "n": self.n,
-            "median_ms": r(self.median_ms),
-            "p95_ms": r(self.p95_ms),
-            "max_ms": r(self.max_ms),
+            "median_ms": _round(self.median_ms),
+            "p95_ms": _round(self.p95_ms),
+            "max_ms": _round(self.max_ms),
             "target_ms": self.target_ms,
             "met": self.met,
         }
@@ -81,7 +85,18 @@ def stage_timings(store: ResultStore) -> list[StageTiming]:
     """Per-capture distributions over every part the engine finished (recovered parts, which
     hold no timings, are left out)."""
     acc: dict[str, list[float]] = {
-        k: [] for k in ("motion", "pattern", "settle", "render", "compare", "wait", "overhead")
+        k: []
+        for k in (
+            "motion",
+            "pattern",
+            "settle",
+            "render",
+            "compare",
+            "wait",
+            "overhead",
+            "store",
+            "overhead_store",
+        )
     }
     for row in reversed(store.parts()):  # in shift order
         t = json.loads(row.timings) if row.timings else {}
@@ -101,6 +116,10 @@ def stage_timings(store: ResultStore) -> list[StageTiming]:
         if len(exposures) == n:  # a capture that failed has no exposure time to subtract
             rest = t["cycle_s"] - t.get("motion_s", 0.0) - t.get("settle_s", 0.0) - sum(exposures)
             acc["overhead"].append(1e3 * max(0.0, rest) / n)
+            if row.finished_at is not None:
+                storing = max(0.0, row.finished_at - row.started_at - t["cycle_s"])
+                acc["store"].append(1e3 * storing / n)
+                acc["overhead_store"].append(1e3 * (max(0.0, rest) + storing) / n)
     labels = {
         "motion": ("motion (pattern upload and configure overlap it)", None),
         "pattern": ("pattern upload", None),
@@ -112,6 +131,8 @@ def stage_timings(store: ResultStore) -> list[StageTiming]:
             "controller overhead (cycle - motion - settle - exposure)",
             OVERHEAD_TARGET_MS,
         ),
+        "store": ("storing the results (the verdict waits for it)", None),
+        "overhead_store": ("controller overhead with storing", OVERHEAD_TARGET_MS),
     }
     return [StageTiming(k, labels[k][0], tuple(v), labels[k][1]) for k, v in acc.items()]
 
@@ -135,10 +156,10 @@ def table(rows: list[StageTiming]) -> str:
 def headline(rows: list[StageTiming]) -> dict[str, float | None]:
     """Keys for the shift's final JSON line."""
     by = {r.stage: r for r in rows}
-    r = lambda v: None if v is None else round(v, 2)  # noqa: E731
     return {
-        "overhead_ms_median": r(by["overhead"].median_ms),
-        "overhead_ms_p95": r(by["overhead"].p95_ms),
-        "compare_ms_p95": r(by["compare"].p95_ms),
-        "compare_wait_ms_p95": r(by["wait"].p95_ms),
+        "overhead_ms_median": _round(by["overhead"].median_ms),
+        "overhead_ms_p95": _round(by["overhead"].p95_ms),
+        "overhead_with_store_ms_p95": _round(by["overhead_store"].p95_ms),
+        "compare_ms_p95": _round(by["compare"].p95_ms),
+        "compare_wait_ms_p95": _round(by["wait"].p95_ms),
     }
