@@ -143,6 +143,10 @@ async def test_good_part_is_ok_and_pattern_overlaps_the_move(setup):
     assert log.index("pattern") < log.index("move end")
     assert log.count("pattern") == 1 and log.count("capture") == 2
     assert record.timings["overhead_s"] >= 0
+    # each compare records its own time; the pattern upload lands on the capture it served
+    assert all(c.timings["compare_s"] >= 0 for c in record.captures)
+    assert record.captures[0].timings["pattern_s"] >= 0
+    assert "pattern_s" not in record.captures[1].timings  # no second upload
 
 
 async def test_defect_makes_nok(setup):

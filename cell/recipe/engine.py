@@ -83,6 +83,7 @@ class RecipeEngine:
         self.locate = locate
         self.on_cycle = on_cycle
         self._shown: tuple[Any, float] | None = None
+        self.last_pattern_s: float | None = None
 
     async def run(self, plan: Plan, golden: GoldenSet | None, part: PartInfo) -> CycleRecord:
         t0 = time.perf_counter()
@@ -127,6 +128,8 @@ class RecipeEngine:
                     )
                     rec.frame, rec.tcp_pose = frame, pose
                     rec.timings["capture_s"] = time.perf_counter() - tc
+                    if self.last_pattern_s is not None:  # uploaded for this capture
+                        rec.timings["pattern_s"], self.last_pattern_s = self.last_pattern_s, None
                     timings["exposure_s"] += frame.settings.exposure_us * 1e-6
                 elif isinstance(step, Compare):
                     rec = records[step.capture]
@@ -135,7 +138,7 @@ class RecipeEngine:
                         continue
                     model = golden.models[step.capture]
                     compares[step.capture] = asyncio.create_task(
-                        asyncio.to_thread(compare, model, rec.frame.image, settings)
+                        asyncio.to_thread(_timed_compare, rec, model, rec.frame.image, settings)
                     )
                 elif isinstance(step, Report):
                     tw = time.perf_counter()
@@ -175,9 +178,12 @@ class RecipeEngine:
         return record
 
     async def _show(self, step: ShowPattern) -> None:
+        t = time.perf_counter()
         await self.screen.set_brightness(step.brightness_pct)
         await self.screen.show_pattern(step.spec)
         self._shown = (step.spec, step.brightness_pct)
+        # Runs while the robot moves; recorded so the report can show what the upload costs.
+        self.last_pattern_s = time.perf_counter() - t
 
     @staticmethod
     async def _await_all(tasks: list[asyncio.Task[Any]]) -> None:
@@ -265,3 +271,14 @@ def overlays(record: CycleRecord) -> dict[int, Any]:
         if rec.frame is not None and rec.result is not None:
             out[rec.index] = overlay(rec.frame.image, rec.result)
     return out
+
+
+def _timed_compare(
+    rec: CaptureRecord, model: Any, image: Any, settings: CompareSettings
+) -> CompareResult:
+    """The compare step, in its worker thread, with its own time on the capture's record."""
+    t = time.perf_counter()
+    try:
+        return compare(model, image, settings)
+    finally:
+        rec.timings["compare_s"] = time.perf_counter() - t

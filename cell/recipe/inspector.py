@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import asyncio
 import logging
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from cell.inspection import Outcome, PartInfo, RecipeBook
 from cell.recipe import golden as golden_mod
@@ -18,6 +20,8 @@ from cell.recipe.engine import CycleRecord, RecipeEngine, overlays
 from cell.recipe.plan import JointsFor, Limits, Plan, PoseFor, Reach, compile_plan, dry_run
 from cell.results.store import ResultStore
 from cell.status import Verdict
+
+IMAGE_WRITERS = 4  # threads encoding a cycle's PNGs
 
 log = logging.getLogger(__name__)
 
@@ -98,18 +102,32 @@ class RecipeInspector:
         details["defect_list"] = [d for d in record.defects if d["merged_into"] is None]
         return Outcome(record.outcome.verdict, record.outcome.reason, details)
 
+    def _save_images(self, pid: int, record: CycleRecord) -> dict[int, tuple[str | None, ...]]:
+        """Every capture's PNG (and overlay, where it has blobs), encoded in parallel: PNG
+        encoding is most of what the verdict waits for, and OpenCV releases the GIL for it."""
+        assert self.store is not None
+        store = self.store
+        pics = overlays(record)
+        jobs: list[tuple[int, int, str, Any]] = []
+        for rec in record.captures:
+            if rec.frame is None:
+                continue
+            jobs.append((rec.index, 0, f"capture-{rec.index:02d}", rec.frame.image))
+            if rec.index in pics and rec.result is not None and rec.result.blobs:
+                jobs.append((rec.index, 1, f"capture-{rec.index:02d}-overlay", pics[rec.index]))
+        with ThreadPoolExecutor(max_workers=IMAGE_WRITERS) as pool:
+            written = list(pool.map(lambda j: store.save_image(pid, j[2], j[3]), jobs))
+        out: dict[int, list[str | None]] = {}
+        for (index, slot, _, _), path in zip(jobs, written, strict=True):
+            out.setdefault(index, [None, None])[slot] = path
+        return {k: tuple(v) for k, v in out.items()}
+
     def _store(self, pid: int, record: CycleRecord) -> None:
         assert self.store is not None
-        pics = overlays(record) if self.save_images else {}
+        paths = self._save_images(pid, record) if self.save_images else {}
         ids: dict[int, int] = {}
         for rec in record.captures:
-            image_path = overlay_path = None
-            if self.save_images and rec.frame is not None:
-                image_path = self.store.save_image(pid, f"capture-{rec.index:02d}", rec.frame.image)
-                if rec.index in pics and rec.result is not None and rec.result.blobs:
-                    overlay_path = self.store.save_image(
-                        pid, f"capture-{rec.index:02d}-overlay", pics[rec.index]
-                    )
+            image_path, overlay_path = paths.get(rec.index, (None, None))
             r = rec.result
             cap = record.plan.recipe.captures[rec.index]
             ids[rec.index] = self.store.add_capture(
