@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ctypes
 import json
 import logging
 import os
@@ -52,6 +53,25 @@ TWINS["camera"] = ("sim.camera.stream_standalone", "camera twin: network camera,
 # ------------------------------------------------------------------------------ twin processes
 
 
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent_pid: int) -> Any:
+    """A ``preexec_fn``: the twin gets SIGTERM when the controller dies, however it dies (a
+    SIGKILLed controller ran no ``finally``, and its twins kept the robot's ports and the PLC's
+    line running). Linux only; elsewhere a no-op."""
+    if not sys.platform.startswith("linux"):
+        return None
+    libc = ctypes.CDLL(None, use_errno=True)  # loaded here: the child only makes the call
+
+    def bind() -> None:
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent_pid:  # the controller died before the call
+            os._exit(1)
+
+    return bind
+
+
 @dataclass
 class TwinProcess:
     """A twin started as ``python -m cell twin NAME ...``; ``info`` is its first JSON line."""
@@ -77,6 +97,7 @@ class TwinProcess:
             stdout=asyncio.subprocess.PIPE,
             stderr=None,
             env=env,
+            preexec_fn=_die_with_parent(os.getpid()),
         )
         assert process.stdout is not None
         try:

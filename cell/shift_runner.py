@@ -10,12 +10,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import ctypes
 import json
 import logging
-import os
-import signal
-import sys
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -24,7 +20,7 @@ from typing import Any
 from tqdm import tqdm
 
 from cell.clock import MonotonicClock
-from cell.compose import TWINS, TwinProcess
+from cell.compose import TwinProcess
 from cell.compose_shift import (
     ShiftOptions,
     World,
@@ -81,7 +77,7 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
     devices: list[Any] = []
     clock = MonotonicClock()
     try:
-        twins["plc"] = await _start_twin(
+        twins["plc"] = await TwinProcess.start(
             "plc",
             (
                 "--port",
@@ -94,8 +90,8 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
                 "900",
             ),
         )
-        twins["screen"] = await _start_twin("screen", ("--port", "0", "--no-pty"))
-        twins["robot"] = await _start_twin(
+        twins["screen"] = await TwinProcess.start("screen", ("--port", "0", "--no-pty"))
+        twins["robot"] = await TwinProcess.start(
             "robot", ("--host", opts.robot_host, "--speed", str(opts.robot_speed))
         )
         host, port = str(twins["plc"].info["address"]).rsplit(":", 1)
@@ -210,51 +206,6 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
                 await d.close()
         for t in twins.values():
             await t.stop()
-
-
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent(parent_pid: int) -> Any:
-    """A ``preexec_fn``: the twin gets SIGTERM when the controller dies, however it dies (a
-    SIGKILLed controller ran no ``finally``, and its twins kept the robot's ports and the PLC's
-    line running). Linux only; elsewhere a no-op."""
-    if not sys.platform.startswith("linux"):
-        return None
-    libc = ctypes.CDLL(None, use_errno=True)  # loaded here: the child only makes the call
-
-    def bind() -> None:
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-        if os.getppid() != parent_pid:  # the controller died before the call
-            os._exit(1)
-
-    return bind
-
-
-async def _start_twin(name: str, args: tuple[str, ...], timeout_s: float = 60.0) -> TwinProcess:
-    """:meth:`cell.compose.TwinProcess.start`, with the twin bound to this process's life."""
-    if name not in TWINS:
-        raise ValueError(f"no twin named {name!r}")
-    process = await asyncio.create_subprocess_exec(
-        sys.executable,
-        "-m",
-        "cell",
-        "twin",
-        name,
-        *args,
-        stdout=asyncio.subprocess.PIPE,
-        env=dict(os.environ, PYTHONUNBUFFERED="1"),
-        preexec_fn=_die_with_parent(os.getpid()),
-    )
-    assert process.stdout is not None
-    try:
-        info = json.loads(await asyncio.wait_for(process.stdout.readline(), timeout_s))
-    except (TimeoutError, ValueError) as exc:
-        process.kill()
-        await process.wait()
-        raise RuntimeError(f"twin {name!r} did not print its address: {exc!r}") from exc
-    log.info("twin %s started (pid %d): %s", name, process.pid, info)
-    return TwinProcess(name, process, info)
 
 
 async def _teach(
