@@ -68,7 +68,7 @@ captures:
 # taught sigmas (shot noise at the emblem's diffuse level is about 0.5 DN), 1 px edge tolerance,
 # and blobs of at least 8 px: the smallest defect of interest, a 0.45 mm x 0.1 mm crack, covers
 # about 10 px at 15 px/mm.
-detection: {abs_bright: 6, abs_dark: 6, var_bright: 5, var_dark: 5, edge_px: 1, min_area_px: 8}
+detection: {abs_bright: 6, abs_dark: 6, var_bright: 5, var_dark: 5, edge_px: 1, min_area_px: 8, local_shift_px: 2}
 golden: {path: golden/emblem-interlaced-xy}
 plan:
   tool: cell plan

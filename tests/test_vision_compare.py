@@ -130,3 +130,34 @@ def test_small_but_strong_deviation_is_a_defect_faint_small_one_is_not(scene):
     speck = shifted(tex, 0.4, 0.2, noise=1.5, seed=4)
     speck[150:152, 150:152] = np.clip(model.upper[150:152, 150:152].astype(int) + 3, 0, 255)
     assert not cmp.compare(model, speck, settings).defective
+
+
+def _glints(spots, shape=(240, 240), tex_seed=3):
+    """A dark specular-like image: texture in one corner for registration, and small glints."""
+    tex = textured(shape, seed=tex_seed)
+    img = np.zeros_like(tex)
+    img[4:60, 4:120] = tex[4:60, 4:120]
+    yy, xx = np.mgrid[0 : img.shape[0], 0 : img.shape[1]]
+    for x, y in spots:
+        img += (240.0 * np.exp(-((xx - x) ** 2 + (yy - y) ** 2) / (2 * 1.2**2)))[..., None]
+    return np.clip(img, 0, 255)
+
+
+def test_a_glint_moved_by_placement_is_explained_by_a_local_shift_a_new_glint_is_not():
+    """Regression (shift): glints on a specular part move with a 0.05 mm placement error by a
+    pixel or two, independently of the pattern that registration aligns; each left a 1-2 px
+    blob far beyond the band and rejected good parts. A blob that a local shift of the golden
+    bands (up to local_shift_px) explains is placement, not a defect."""
+    golden = _glints([(150, 150), (190, 100)])
+    goods = [shifted(golden, 0, 0, noise=0.5, seed=s) for s in range(5)]
+    model = teach(goods, ThresholdModel(edge_px=1))
+    moved = shifted(_glints([(152, 151), (190, 100)]), 0, 0, noise=0.5, seed=9)
+    strict = cmp.CompareSettings(min_area_px=8, strong_dn=20, local_shift_px=0)
+    tolerant = cmp.CompareSettings(min_area_px=8, strong_dn=20, local_shift_px=2)
+    assert cmp.compare(model, moved, strict).defective
+    assert not cmp.compare(model, moved, tolerant).defective
+    new = shifted(_glints([(150, 150), (190, 100), (100, 180)]), 0, 0, noise=0.5, seed=9)
+    result = cmp.compare(model, new, tolerant)
+    assert result.defective
+    (blob,) = result.blobs
+    assert abs(blob.centroid_px[0] - (100 - 6)) < 2 and abs(blob.centroid_px[1] - (180 - 6)) < 2

@@ -98,6 +98,7 @@ class RecipeEngine:
             max_shift_px=recipe.detection.max_shift_px,
             min_area_px=recipe.detection.min_area_px,
             strong_dn=recipe.detection.strong_dn,
+            local_shift_px=recipe.detection.local_shift_px,
         )
         try:
             for step in plan.steps:

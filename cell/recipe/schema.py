@@ -63,6 +63,7 @@ class Detection:
     min_area_px: int = 3
     strong_dn: float = 20.0
     merge_distance_mm: float = 1.0
+    local_shift_px: int = 0
 
 
 @dataclass(frozen=True)
@@ -284,6 +285,7 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
         merge_distance_mm=c.number(
             dm, "merge_distance_mm", "detection", 0, 100, d0.merge_distance_mm
         ),
+        local_shift_px=c.number(dm, "local_shift_px", "detection", 0, 8, d0.local_shift_px, True),
     )
 
     gm = c.mapping(top.get("golden"), "golden", {"path", "version"})

@@ -8,6 +8,13 @@ The result says one of three things, never a guess:
   by ``strong_dn`` or more: on a specular part a defect may show as a glint of a few pixels far
   beyond any noise, while a faint excursion needs area to be believed;
 - clean: no such region.
+
+A specular part's glints move with the part's placement by a pixel or two, independently of
+the projected pattern that registration aligns (the projector rides with the camera). Such a
+moved glint leaves a small blob far beyond the band. With ``local_shift_px`` > 0 a blob that
+one integer shift of the golden bands (up to that many pixels, the same for the blob's whole
+neighbourhood) brings back inside the bands is placement, not a defect: a new glint or a dent
+has no counterpart in the golden part within that distance.
 """
 
 from __future__ import annotations
@@ -28,6 +35,8 @@ class CompareSettings:
     min_area_px: int = 3
     strong_dn: float = 20.0
     border_px: int = 4
+    # Largest local motion [px] a blob may be explained by (see _explained); 0 = off.
+    local_shift_px: int = 0
 
 
 @dataclass(frozen=True)
@@ -118,8 +127,44 @@ def compare(
     blobs = _blobs(bright, over_max, "bright", s.min_area_px, s.strong_dn) + _blobs(
         dark, under_max, "dark", s.min_area_px, s.strong_dn
     )
+    explained = 0
+    if s.local_shift_px > 0 and blobs:
+        flagged = cv2.bitwise_or(bright, dark)
+        kept = [b for b in blobs if not _explained(model, aligned, flagged, b, s.local_shift_px)]
+        explained, blobs = len(blobs) - len(kept), kept
     reason = f"{len(blobs)} deviation(s)" if blobs else "no deviation"
+    if explained:
+        reason += f"; {explained} blob(s) explained by local motion <= {s.local_shift_px} px"
     return CompareResult(reg, False, reason, tuple(blobs), {"bright": bright, "dark": dark})
+
+
+def _explained(
+    model: VariationModel, aligned: np.ndarray, flagged: np.ndarray, blob: Blob, limit: int
+) -> bool:
+    """Whether one integer shift (|dx|, |dy| <= limit) of the golden bands puts every flagged
+    pixel of the blob's neighbourhood (its box grown by limit + 2) inside them. Only flagged
+    pixels are tested: the projected pattern around a glint stays put (it rides with the
+    camera), so the neighbourhood as a whole cannot follow the glint's shift."""
+    h, w = aligned.shape[:2]
+    x, y, bw, bh = blob.bbox_px
+    m = limit + 2
+    x0, y0 = max(0, x - m), max(0, y - m)
+    x1, y1 = min(w, x + bw + m), min(h, y + bh + m)
+    sel = flagged[y0:y1, x0:x1] > 0
+    patch = aligned[y0:y1, x0:x1][sel]
+    for dy in range(-limit, limit + 1):
+        for dx in range(-limit, limit + 1):
+            if dx == 0 and dy == 0:
+                continue
+            # The golden part seen dx, dy away: its bands sampled at (x - dx, y - dy).
+            sx0, sy0, sx1, sy1 = x0 - dx, y0 - dy, x1 - dx, y1 - dy
+            if sx0 < 0 or sy0 < 0 or sx1 > w or sy1 > h:
+                continue
+            upper = model.upper[sy0:sy1, sx0:sx1][sel]
+            lower = model.lower[sy0:sy1, sx0:sx1][sel]
+            if not (np.any(patch > upper) or np.any(patch < lower)):
+                return True
+    return False
 
 
 def overlay(image: np.ndarray, result: CompareResult) -> np.ndarray:
