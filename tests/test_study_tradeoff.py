@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from sim.camera import plate
 from sim.study import bench, tradeoff
 
 
@@ -60,3 +61,35 @@ def test_bench_scene_names_say_their_emitter() -> None:
         for name, scene in bench.bench_scenes(quick).items():
             assert scene.emitter in name
     assert len(bench.bench_scenes(False)) == 16
+
+
+def test_speedups_in_cpu_time() -> None:
+    rows = [
+        {"scene": "projector-a", "engine": "gl", "time_s": 0.5, "cpu_s": 0.01, "rel_rmse": 0.005},
+        {
+            "scene": "projector-a",
+            "engine": "mitsuba",
+            "time_s": 1.0,
+            "cpu_s": 2.0,
+            "rel_rmse": 0.01,
+        },
+    ]
+    assert tradeoff.speedups(rows, "gl")[0]["speedup"] == pytest.approx(2.0)
+    assert tradeoff.speedups(rows, "gl", time_key="cpu_s")[0]["speedup"] == pytest.approx(200.0)
+
+
+def test_timed_repeats_fast_calls_at_least_three_times() -> None:
+    calls: list[int] = []
+    wall, cpu = bench._timed(lambda: calls.append(1), budget_s=0.0)
+    assert len(calls) == 3 and wall >= 0 and cpu >= 0
+
+
+def test_part_mask_excludes_pixels_with_a_sliver_of_background() -> None:
+    # At 1 px/mm, 30 deg, the plate's near edge cuts some border pixels by less than the 1/8 px
+    # a 4 x 4 sub-sample grid resolves; the corner rule drops them, the old rule kept them.
+    scene = bench.bench_scene("projector", "metal", "bright", 1.0)
+    mask = tradeoff.part_mask(scene)
+    rays = plate.camera_rays(scene, 4)
+    p, hit = plate.intersect_plane(rays.origin_mm, rays.directions)
+    centres_on = (hit & plate.on_plate(scene, p[..., 0], p[..., 1])).all(axis=-1)
+    assert (mask <= centres_on).all() and (centres_on & ~mask).any()

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import statistics
 import sys
@@ -130,29 +131,40 @@ def _build(engine: str, kwargs: dict[str, Any]) -> Any:
     return get_engine(engine, quality, **kw)
 
 
-def _timed(fn: Any, budget_s: float, most: int = 5) -> float:
-    """Median seconds of ``fn()`` over repeats until ``budget_s`` is spent (at least one)."""
-    times: list[float] = []
-    while not times or (sum(times) < budget_s and len(times) < most):
-        t0 = time.perf_counter()
+def _timed(fn: Any, budget_s: float, most: int = 5, least: int = 3) -> tuple[float, float]:
+    """Median wall and CPU seconds of ``fn()`` over repeats: at least ``least`` (unless one
+    call takes over 1 s), then until ``budget_s`` is spent, at most ``most``. CPU time is this
+    process's, all threads (llvmpipe's and Dr.Jit's workers run in it): steadier than wall
+    time on a machine shared with other jobs."""
+    walls: list[float] = []
+    cpus: list[float] = []
+    while (
+        not walls
+        or (len(walls) < least and walls[-1] < 1.0)
+        or (sum(walls) < budget_s and len(walls) < most)
+    ):
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return statistics.median(walls), statistics.median(cpus)
 
 
-def _mitsuba_render_only(engine: Any, scene: Scene, total_s: float, budget_s: float) -> float:
-    """Seconds of Mitsuba's render call alone, on a scene loaded once: scene building, which a
-    user can amortise over many renders of one scene, is left out, so the comparison favours
-    Mitsuba. Slow renders (> 2 s) are not repeated: their end-to-end time less the measured
-    build time. np.array forces Dr.Jit's lazy result."""
+def _mitsuba_render_only(
+    engine: Any, scene: Scene, total_s: float, total_cpu_s: float, budget_s: float
+) -> tuple[float, float]:
+    """Seconds (wall, CPU) of Mitsuba's render call alone, on a scene loaded once: scene
+    building, which a user can amortise over many renders of one scene, is left out, so the
+    comparison favours Mitsuba. Slow renders (> 2 s) are not repeated: their end-to-end time
+    less the measured build time. np.array forces Dr.Jit's lazy result."""
     from sim.camera.mitsuba_engine import _mitsuba
 
     mi, _ = _mitsuba(engine.variant)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     loaded = mi.load_dict(engine.scene_dict(mi, scene))
-    build_s = time.perf_counter() - t0
+    build_s, build_cpu = time.perf_counter() - t0, time.process_time() - c0
     if total_s > 2.0:
-        return max(total_s - build_s, 1e-6)
+        return max(total_s - build_s, 1e-6), max(total_cpu_s - build_cpu, 1e-6)
 
     def run() -> None:
         np.array(mi.render(loaded, seed=engine.seed, spp=engine.spp))
@@ -166,14 +178,19 @@ def _warm_up(engine: Any, scene: Scene) -> None:
     engine.render(scene.with_(px_per_mm=1.0))
 
 
-def measure(
-    cfgs: Sequence[Config], scenes: dict[str, Scene], timed: bool = True, budget_s: float = 0.3
-) -> list[tuple[str, str, float, float, np.ndarray]]:
-    """(scene, preset, seconds per render, seconds end to end, image) per config and scene.
+Measured = tuple[str, str, float, float, float, np.ndarray]
 
-    Times are medians of repeats (one when a render takes over ``budget_s``) after a warm-up on
-    a small copy of the scene. For the fast engines both are ``render()`` as a user calls it;
-    for Mitsuba the first leaves its scene building out (see :func:`_mitsuba_render_only`).
+
+def measure(
+    cfgs: Sequence[Config], scenes: dict[str, Scene], timed: bool = True, budget_s: float = 0.5
+) -> list[Measured]:
+    """(scene, preset, seconds per render, CPU seconds per render, seconds end to end, image)
+    per config and scene.
+
+    Times are medians of repeats (at least three unless a render takes over a second) after a
+    warm-up on a small copy of the scene. For the fast engines both are ``render()`` as a user
+    calls it; for Mitsuba the first leaves its scene building out (see
+    :func:`_mitsuba_render_only`).
     """
     out = []
     for cfg in cfgs:
@@ -185,18 +202,21 @@ def measure(
             if timed and scene.emitter not in warmed:
                 _warm_up(engine, scene)
                 warmed.add(scene.emitter)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             image = engine.render(scene)
-            t_total = time.perf_counter() - t0
-            t_render = math.nan
+            t_total, c_total = time.perf_counter() - t0, time.process_time() - c0
+            t_render = c_render = math.nan
             if timed:
                 if cfg.engine == "mitsuba":
-                    t_render = _mitsuba_render_only(engine, scene, t_total, budget_s)
+                    t_render, c_render = _mitsuba_render_only(
+                        engine, scene, t_total, c_total, budget_s
+                    )
                 else:
-                    if t_total < budget_s:
-                        t_total = _timed(partial(engine.render, scene), budget_s)
-                    t_render = t_total
-            out.append((name, cfg.preset, t_render, t_total, image))
+                    t_render, c_render = t_total, c_total
+                    if t_total < 1.0:
+                        t_render, c_render = _timed(partial(engine.render, scene), budget_s)
+                        t_total = t_render
+            out.append((name, cfg.preset, t_render, c_render, t_total, image))
         close = getattr(engine, "close", None)
         if callable(close):
             close()
@@ -257,26 +277,43 @@ def _write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
 
 
 def _references(
-    refs: Sequence[Config], scenes: dict[str, Scene], out: Path
+    refs: Sequence[Config], scenes: dict[str, Scene], out: Path, reuse: bool = False
 ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """The averaged reference per scene and its noise variance per pixel-channel (from the
-    difference of its two seeds: Var(a - b) = 2 s^2, the mean's variance is s^2 / 2)."""
+    difference of its two seeds: Var(a - b) = 2 s^2, the mean's variance is s^2 / 2). Saved
+    under DIR/reference (images and noise.json); ``reuse`` loads them from there instead when
+    they are there for every scene and were made by the same reference renders."""
+    folder = out / "reference"
+    labels = [c.preset for c in refs]
+    saved = folder / "noise.json"
+    if reuse and saved.exists():
+        meta = json.loads(saved.read_text())
+        if meta.get("labels") == labels and set(scenes) <= set(meta["var"]):
+            return (
+                {n: np.load(folder / f"{n}.npy").astype(np.float64) for n in scenes},
+                {n: float(meta["var"][n]) for n in scenes},
+            )
+        print("tradeoff: saved references do not match; rendering them", file=sys.stderr)
     per_scene: dict[str, list[np.ndarray]] = {}
-    for name, _, _, _, img in _in_process(measure, refs, scenes, False):
+    for name, _, _, _, _, img in _in_process(measure, refs, scenes, False):
         per_scene.setdefault(name, []).append(img.astype(np.float64))
     mean: dict[str, np.ndarray] = {}
     var: dict[str, float] = {}
-    (out / "reference").mkdir(exist_ok=True)
+    folder.mkdir(exist_ok=True)
     for name, (a, b) in per_scene.items():
         mean[name] = 0.5 * (a + b)
         mask = tradeoff.part_mask(scenes[name])
         var[name] = float(np.mean((a[mask] - b[mask]) ** 2)) / 4.0
-        np.save(out / "reference" / f"{name}.npy", mean[name].astype(np.float32))
+        np.save(folder / f"{name}.npy", mean[name].astype(np.float32))
+    saved.write_text(json.dumps({"labels": labels, "var": var}, indent=1) + "\n")
     return mean, var
 
 
 def run_tradeoff(
-    out: Path, quick: bool, engines: Sequence[str] = ("gl", "numpy", "mitsuba")
+    out: Path,
+    quick: bool,
+    engines: Sequence[str] = ("gl", "numpy", "mitsuba"),
+    reuse_references: bool = False,
 ) -> int:
     out.mkdir(parents=True, exist_ok=True)
     scenes = bench_scenes(quick)
@@ -284,13 +321,13 @@ def run_tradeoff(
     log = sys.stderr
     print(f"tradeoff: references {[c.preset for c in ref_cfgs]} on {len(scenes)} scenes", file=log)
     t0 = time.perf_counter()
-    refs, ref_var = _references(ref_cfgs, scenes, out)
+    refs, ref_var = _references(ref_cfgs, scenes, out, reuse_references)
     print(f"tradeoff: references took {time.perf_counter() - t0:.0f} s", file=log)
     rows: list[dict[str, Any]] = []
     for engine in engines:
         mine = [c for c in cfgs if c.engine == engine]
         print(f"tradeoff: {engine}: {[c.preset for c in mine]}", file=log)
-        for name, preset, t, t_total, img in _in_process(measure, mine, scenes):
+        for name, preset, t, cpu, t_total, img in _in_process(measure, mine, scenes):
             mask = tradeoff.part_mask(scenes[name])
             raw = tradeoff.rel_rmse(img, refs[name], mask)
             ref_mean = float(refs[name][mask].mean())
@@ -302,6 +339,7 @@ def run_tradeoff(
                     "engine": engine,
                     "preset": preset,
                     "time_s": t,
+                    "cpu_s": cpu,
                     "total_s": t_total,
                     "rel_rmse": err,
                     "rel_rmse_raw": raw,
@@ -310,7 +348,8 @@ def run_tradeoff(
                 }
             )
             print(
-                f"  {name:34s} {engine:8s} {preset:10s} {t * 1e3:9.1f} ms  {100 * err:7.3f} % "
+                f"  {name:34s} {engine:8s} {preset:10s} {t * 1e3:9.1f} ms "
+                f"(CPU {cpu * 1e3:9.1f} ms)  {100 * err:7.3f} % "
                 f"(raw {100 * raw:.3f} %, reference noise {100 * noise:.3f} %)",
                 file=log,
             )
@@ -318,13 +357,19 @@ def run_tradeoff(
     tradeoff.plot(rows, out / "tradeoff.png", TARGET)
 
     sp = tradeoff.speedups(rows, "gl", "mitsuba", TARGET)
+    sp_cpu = {r["scene"]: r for r in tradeoff.speedups(rows, "gl", "mitsuba", TARGET, "cpu_s")}
+    for r in sp:
+        c = sp_cpu.get(r["scene"], {})
+        r["gl_cpu_s"] = c.get("gl_s", math.nan)
+        r["mitsuba_cpu_s"] = c.get("mitsuba_s", math.nan)
+        r["speedup_cpu"] = c.get("speedup", math.nan)
     if sp:
         _write_csv(out / "speedup.csv", sp)
     print(f"\nspeed-up of gl over mitsuba at {TARGET:.0%} rel RMSE (per scene):")
     for r in sp:
         print(
             f"  {r['scene']:34s} gl {r['gl_s'] * 1e3:9.1f} ms  mitsuba {r['mitsuba_s'] * 1e3:9.1f} ms"
-            f"  x{r['speedup']:.1f}"
+            f"  x{r['speedup']:.1f} (CPU time: x{r['speedup_cpu']:.1f})"
         )
     for em, goal in (("projector", 10), ("screen", 5)):
         ratios = [r["speedup"] for r in sp if r["emitter"] == em]
@@ -368,4 +413,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="gl,numpy,mitsuba",
         help="engines to measure against the Mitsuba reference (default all)",
     )
-    p.set_defaults(func=lambda a: run_tradeoff(a.out, a.quick, tuple(a.engines.split(","))))
+    p.add_argument(
+        "--reuse-references",
+        action="store_true",
+        help="load DIR/reference (images, noise.json) from an earlier run instead of rendering",
+    )
+    p.set_defaults(
+        func=lambda a: run_tradeoff(a.out, a.quick, tuple(a.engines.split(",")), a.reuse_references)
+    )

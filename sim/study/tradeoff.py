@@ -85,12 +85,17 @@ def time_at(points: Sequence[tuple[float, float]], target: float, interpolate: b
 
 
 def speedups(
-    rows: Iterable[Mapping[str, Any]], fast: str, slow: str = "mitsuba", target: float = 0.01
+    rows: Iterable[Mapping[str, Any]],
+    fast: str,
+    slow: str = "mitsuba",
+    target: float = 0.01,
+    time_key: str = "time_s",
 ) -> list[dict[str, Any]]:
-    """Per scene: time of ``fast`` and ``slow`` to reach ``target`` and their ratio."""
+    """Per scene: time (``time_key``: wall ``time_s`` or ``cpu_s``) of ``fast`` and ``slow`` to
+    reach ``target`` and their ratio."""
     pts: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
     for r in rows:
-        pts[(r["scene"], r["engine"])].append((float(r["time_s"]), float(r["rel_rmse"])))
+        pts[(r["scene"], r["engine"])].append((float(r[time_key]), float(r["rel_rmse"])))
     out = []
     for scene in sorted({s for s, _ in pts}):
         if (scene, fast) not in pts or (scene, slow) not in pts:

@@ -93,7 +93,8 @@ def markdown(
         "exposure match, divided by the reference's mean (sim/study/tradeoff.py), with the "
         "reference's own noise (from its two seeds) removed in quadrature; tradeoff.csv also has "
         "the raw figure. Times are per image, median of repeated renders after a warm-up, each "
-        "engine alone in its own process; Mitsuba's leave its scene building out.",
+        "engine alone in its own process; Mitsuba's leave its scene building out. CPU time "
+        "(all threads of the engine's process) is the steadier figure on a shared machine.",
         "",
     ]
     for em in ("projector", "screen"):
@@ -107,13 +108,14 @@ def markdown(
             "the sample counts bracketing 1 % (extrapolated as 1/sqrt(spp) if none reaches it).",
             "",
             _table(
-                ["scene", "gl ms", "mitsuba ms", "speed-up"],
+                ["scene", "gl ms", "mitsuba ms", "speed-up", "same in CPU time"],
                 [
                     [
                         str(r["scene"]),
                         _ms(float(r["gl_s"])),
                         _ms(float(r["mitsuba_s"])),
                         f"{float(r['speedup']):.1f}x",
+                        f"{float(r.get('speedup_cpu', math.nan)):.1f}x",
                     ]
                     for r in sp
                 ],
@@ -123,9 +125,10 @@ def markdown(
         for em, goal in (("projector", 10), ("screen", 5)):
             ratios = [float(r["speedup"]) for r in sp if r["emitter"] == em]
             if ratios:
+                met = sum(x >= goal for x in ratios)
                 out.append(
                     f"- {em}: median {statistics.median(ratios):.1f}x, min {min(ratios):.1f}x "
-                    f"(target >= {goal}x)"
+                    f"(target >= {goal}x: met on {met}/{len(ratios)})"
                 )
         out.append("")
     if succ:
