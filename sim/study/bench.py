@@ -52,6 +52,7 @@ from sim.study import metric, tradeoff
 
 TARGET = 0.01
 CONVERGED_FAST = Quality("ss8", 8, True, 64, defect_pitch_mm=0.0125)
+GLINTS = Quality("std-d005", 2, True, 64, defect_pitch_mm=0.005)
 GEOMETRIES = {"bright": (30.0, 30.0), "off": (30.0, 60.0)}  # (view_deg, light_deg)
 
 
@@ -101,6 +102,9 @@ def configs(quick: bool) -> tuple[list[Config], list[Config]]:
     # Where the fast engine converges: 8 x 8 supersamples and defects at a 0.0125 mm pitch
     # (projector only: cheap there).
     fast.append(Config("gl", "ss8", {"quality": CONVERGED_FAST, **gl}, ("projector",)))
+    # The standard preset with its defects at 0.005 mm: off-specular, the crater walls' glints
+    # at 15 px/mm are narrower than the presets' pitches (an explicit Quality, not a preset).
+    fast.append(Config("gl", "std-d005", {"quality": GLINTS, **gl}, ("projector",)))
     # numpy only where it is cheap (its screen model costs seconds per image even at draft).
     numpy_ = [Config("numpy", "draft", {"quality": "draft", **np_})]
     numpy_ += [
