@@ -46,22 +46,38 @@ def main() -> None:
     rows = []
     for name, img in (("good part", good), ("two defects", bad)):
         cmp.compare(model, img)  # warm-up
-        t_all, t_reg = [], []
+        t_all, t_reg, c_all = [], [], []
         for _ in range(args.runs):
             t0 = time.perf_counter()
             register(model.template, img)
             t1 = time.perf_counter()
+            c1 = time.process_time()
             result = cmp.compare(model, img)
             t2 = time.perf_counter()
+            c_all.append(time.process_time() - c1)
             t_reg.append(t1 - t0)
             t_all.append(t2 - t1)
         rows.append(
-            (name, np.median(t_reg), np.median(t_all), np.percentile(t_all, 90), len(result.blobs))
+            (
+                name,
+                np.median(t_reg),
+                np.median(t_all),
+                np.percentile(t_all, 90),
+                np.median(c_all),
+                len(result.blobs),
+            )
         )
+    # CPU time beside wall time: on a shared machine the wall figure carries the others' load
+    # (OpenCV's own threads count in the CPU figure too).
     print(f"compare of a {args.size} x {args.size} x 3 image, {args.runs} runs")
-    print(f"{'case':<12} {'register ms':>12} {'compare ms':>11} {'p90 ms':>8} {'blobs':>6}")
-    for name, reg, total, p90, blobs in rows:
-        print(f"{name:<12} {1e3 * reg:>12.1f} {1e3 * total:>11.1f} {1e3 * p90:>8.1f} {blobs:>6}")
+    print(
+        f"{'case':<12} {'register ms':>12} {'compare ms':>11} {'p90 ms':>8} {'cpu ms':>7} {'blobs':>6}"
+    )
+    for name, reg, total, p90, cpu, blobs in rows:
+        print(
+            f"{name:<12} {1e3 * reg:>12.1f} {1e3 * total:>11.1f} {1e3 * p90:>8.1f}"
+            f" {1e3 * cpu:>7.1f} {blobs:>6}"
+        )
 
 
 if __name__ == "__main__":

@@ -69,6 +69,14 @@ def _textured_window(grey: np.ndarray, win: int) -> tuple[int, int]:
     return corner
 
 
+def _reduce(image: np.ndarray) -> np.ndarray:
+    """A COARSE-times reduction by box averaging. The image is cut to a multiple of COARSE
+    first: an exact integer factor takes OpenCV's fast area path (1.5 ms instead of 9 ms on a
+    1455 x 1455 RGB image) and keeps the coarse shift's scale exact."""
+    h, w = (image.shape[0] // COARSE) * COARSE, (image.shape[1] // COARSE) * COARSE
+    return cv2.resize(image[:h, :w], (w // COARSE, h // COARSE), interpolation=cv2.INTER_AREA)
+
+
 @dataclass(frozen=True)
 class Template:
     """A reference prepared once for many registrations: its grey image, a 4x reduction for
@@ -82,11 +90,7 @@ class Template:
     def of(reference: np.ndarray, window_px: int = WINDOW_PX) -> Template:
         grey = to_grey(reference)
         h, w = grey.shape
-        small = (
-            cv2.resize(grey, (w // COARSE, h // COARSE), interpolation=cv2.INTER_AREA)
-            if min(h, w) >= 128
-            else None
-        )
+        small = _reduce(grey) if min(h, w) >= 128 else None
         win = min(window_px, h, w)
         x0, y0 = _textured_window(grey, win)
         return Template(grey, small, (x0, y0, win))
@@ -105,7 +109,7 @@ def register(reference: np.ndarray | Template, image: np.ndarray) -> Registratio
     h, w = ref.shape
     if tpl.small is not None:
         # Reduce before converting to grey: resizing 8-bit RGB is cheaper than float grey.
-        small = to_grey(cv2.resize(image, tpl.small.shape[::-1], interpolation=cv2.INTER_AREA))
+        small = to_grey(_reduce(image))
         cdx, cdy, _ = _phase(tpl.small, small)
         cdx, cdy = COARSE * cdx, COARSE * cdy
     else:
