@@ -231,6 +231,8 @@ async def _teach(
             if rec.frame is None:
                 raise RuntimeError(f"teach: capture {rec.index} failed: {rec.error}")
             images[rec.index].append(rec.frame.image)
+        if not progress:  # no terminal for a bar: one line per taught part instead
+            print(f"teach {i + 1}/{opts.teach}", flush=True)
     thresholds = golden_mod.thresholds_of(recipe)
     models = [
         await asyncio.to_thread(golden_mod.teach_capture, imgs, thresholds) for imgs in images
