@@ -74,6 +74,7 @@ class Strata:
     sv: NDArray[np.float64]
     centre: NDArray[np.float64]  # (N, 2)
     half: tuple[float, float]
+    density: NDArray[np.float64]  # strata per square pixel of its overlap (per axis product)
 
     def __len__(self) -> int:
         return len(self.u)
@@ -87,8 +88,12 @@ def active(scene: Scene, pitch_mm: float) -> bool:
     return pitch_mm > 0 and scene.defects.kind != "none" and scene.defects.count > 0
 
 
-def _counts(extent_px: NDArray, mm_per_px: NDArray, n: int, pitch_mm: float) -> NDArray:
-    per_px = np.maximum(float(n), mm_per_px / pitch_mm)
+def _per_px(mm_per_px: NDArray, n: int, pitch_mm: float) -> NDArray:
+    """Strata per pixel along one axis: at most ``pitch_mm`` apart, never fewer than n."""
+    return np.maximum(float(n), mm_per_px / pitch_mm)
+
+
+def _counts(extent_px: NDArray, per_px: NDArray) -> NDArray:
     return np.clip(np.ceil(extent_px * per_px - _CEIL_EPS), 1, MAX_STRATA).astype(np.intp)
 
 
@@ -110,7 +115,7 @@ def strata(scene: Scene, supersample: int, pitch_mm: float) -> Strata:
     hx, hy = box_half_extent_mm(d)
     empty = np.zeros(0)
     none = Strata(empty.astype(np.intp), empty.astype(np.intp), empty, empty, empty, empty,
-                  np.zeros((0, 2)), (hx, hy))  # fmt: skip
+                  np.zeros((0, 2)), (hx, hy), empty)  # fmt: skip
     if not active(scene, pitch_mm) or w == 0 or h == 0:
         return none
     centres = d.centres_mm(scene.plate_mm)
@@ -142,8 +147,8 @@ def strata(scene: Scene, supersample: int, pitch_mm: float) -> Strata:
     ua, ub, va, vb = (np.concatenate(x) for x in (a0, a1, b0, b1))
     own = np.concatenate(owner)
     mx, my = mm_per_px(scene, (ua + ub) / 2, (va + vb) / 2)
-    nu = _counts(ub - ua, mx, supersample, pitch_mm)
-    nv = _counts(vb - va, my, supersample, pitch_mm)
+    px_u, px_v = _per_px(mx, supersample, pitch_mm), _per_px(my, supersample, pitch_mm)
+    nu, nv = _counts(ub - ua, px_u), _counts(vb - va, px_v)
     # expand each overlap into nu x nv strata (i fastest)
     per = nu * nv
     rep = np.repeat(np.arange(len(per)), per)
@@ -160,7 +165,22 @@ def strata(scene: Scene, supersample: int, pitch_mm: float) -> Strata:
         sv[rep],
         centres[own[rep]],
         (hx, hy),
+        (px_u * px_v)[rep],
     )
+
+
+def lobe_count(lobe_samples: int, supersample: int, density: NDArray) -> NDArray[np.intp]:
+    """Lobe (and diffuse) samples of each screen stratum: the preset's ``lobe_samples`` x
+    ``supersample``^2 per pixel spread over the strata a whole pixel would hold at this
+    ``density`` (strata per px^2), at least 1 and at most ``lobe_samples``. So the defect term
+    costs about what the pixel's own sub-samples do however fine the pitch, and every overlap
+    of a neighbourhood takes the same count: the shader's SIMD lanes then run loops of one
+    length (a per-overlap count made slivers take 16x more samples than their neighbours).
+    Each stratum keeps the look-up boxes of ``lobe_samples`` samples, so fewer samples change
+    its noise, not its expectation."""
+    budget = float(lobe_samples * supersample * supersample)
+    per = np.ceil(budget / np.maximum(np.asarray(density, dtype=np.float64), 1.0) - _CEIL_EPS)
+    return np.clip(per, 1, lobe_samples).astype(np.intp)
 
 
 def directions(scene: Scene, u: NDArray, v: NDArray) -> NDArray:

@@ -70,6 +70,9 @@ class GlEngine:
         self.march_step_mm = float(march_step_mm)
         self.full_path = full_path
         self._ctx = GlContext()
+        # per scene: its image size and program variant (pure functions of the scene and this
+        # engine's settings, a few hundred microseconds of numpy per call otherwise)
+        self._info: dict[Scene, tuple[tuple[int, int], tuple[str, ...]]] = {}
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -117,9 +120,10 @@ class GlEngine:
         similar size are drawn together, so the padding costs little)."""
         out: list[np.ndarray | None] = [None] * len(scenes)
         by_variant: dict[tuple[str, ...], list[int]] = defaultdict(list)
-        sizes = [plate.image_size(s) for s in scenes]
-        for i, s in enumerate(scenes):
-            by_variant[self._variant(s)].append(i)
+        info = [self._scene_info(s) for s in scenes]
+        sizes = [size for size, _ in info]
+        for i, (_, variant) in enumerate(info):
+            by_variant[variant].append(i)
         for i, (w, h) in enumerate(sizes):
             if w == 0 or h == 0:
                 out[i] = np.zeros((h, w, 3), np.float32)
@@ -144,6 +148,14 @@ class GlEngine:
         across = max(1, min(n, self.width_limit // w))
         return across, math.ceil(n / across)
 
+    def _scene_info(self, scene: Scene) -> tuple[tuple[int, int], tuple[str, ...]]:
+        got = self._info.get(scene)
+        if got is None:
+            if len(self._info) >= _INFO_CACHE:
+                self._info.clear()
+            got = self._info[scene] = (plate.image_size(scene), self._variant(scene))
+        return got
+
     def _variant(self, scene: Scene) -> tuple[str, ...]:
         """Compile-time switches of the program a scene needs. Separate programs, not runtime
         branches: llvmpipe pays for code it skips with masked SIMD execution."""
@@ -164,8 +176,9 @@ class GlEngine:
         self._ctx.open()
         packed = gp.pack(scenes)
         self._ctx.upload("u_params", packed.params)
-        self._ctx.upload("u_pattern", packed.pattern)
-        self._ctx.upload("u_sat", packed.sat)
+        # the pattern tables are uploaded again only when the draw's patterns change
+        self._ctx.upload("u_pattern", packed.pattern, key=packed.layers)
+        self._ctx.upload("u_sat", packed.sat, key=packed.layers)
         self._ctx.upload("u_positions", packed.positions)
         across, down = self._layout(len(scenes), w, h)
         program = self._ctx.program({**self._defines(), **dict.fromkeys(variant, 1)})
@@ -207,6 +220,9 @@ class GlEngine:
         fb = self._ctx.draw(program, w, h, {"u_tile": (w, h), "u_tiles_x": 1, "u_ntiles": 1})
         return fb[..., 0].reshape(-1)[:count].reshape(shape)
 
+
+# Scenes whose size and variant an engine remembers (then it forgets them all and starts again).
+_INFO_CACHE = 4096
 
 # Images whose tiles may share a draw: padded to the largest, a tile wastes at most this share
 # of its pixels; images up to SMALL_PX pixels always share (there per-draw overhead dominates).

@@ -144,18 +144,31 @@ class NumpyEngine:
         st = defect_sampling.strata(scene, q.supersample, q.defect_pitch_mm)
         ctx = _Context(scene, self, self.uses_full_path(scene))
         out = np.zeros((h, w, 3))
-        step = max(1, _CHUNK_SAMPLES // (q.lobe_samples if scene.emitter == "screen" else 1))
-        for k0 in range(0, len(st), step):
-            k = slice(k0, min(len(st), k0 + step))
-            d = defect_sampling.directions(scene, st.u[k], st.v[k])
-            p0, hit = plate.intersect_plane(plate.camera(scene).origin_mm, d)
-            sel = np.nonzero(hit & defect_sampling.in_own_box(_slice(st, k), p0))[0]
-            if len(sel) == 0:
-                continue
-            su, sv = st.su[k][sel], st.sv[k][sel]
-            key = _DEFECT_KEY + k0
-            delta = ctx.shade_dirs(d[sel], su, sv, key) - flat.shade_dirs(d[sel], su, sv, key)
-            np.add.at(out, (st.row[k][sel], st.col[k][sel]), delta * (su * sv)[:, None])
+        # screen: each stratum takes its share of the pixel's lobe samples (lobe_count), so
+        # strata are shaded in groups of one count; the projector needs no lobe samples
+        screen = scene.emitter == "screen"
+        counts = (
+            defect_sampling.lobe_count(q.lobe_samples, q.supersample, st.density)
+            if screen
+            else np.zeros(len(st), np.intp)
+        )
+        for count in np.unique(counts):
+            group = np.nonzero(counts == count)[0]
+            lobes = int(count) if screen else None
+            step = max(1, _CHUNK_SAMPLES // max(int(count), 1))
+            for k0 in range(0, len(group), step):
+                k = group[k0 : k0 + step]
+                d = defect_sampling.directions(scene, st.u[k], st.v[k])
+                p0, hit = plate.intersect_plane(plate.camera(scene).origin_mm, d)
+                sel = np.nonzero(hit & defect_sampling.in_own_box(_take(st, k), p0))[0]
+                if len(sel) == 0:
+                    continue
+                su, sv = st.su[k][sel], st.sv[k][sel]
+                key = _DEFECT_KEY + (int(count) << 24) + k0
+                delta = ctx.shade_dirs(d[sel], su, sv, key, lobes) - flat.shade_dirs(
+                    d[sel], su, sv, key, lobes
+                )
+                np.add.at(out, (st.row[k][sel], st.col[k][sel]), delta * (su * sv)[:, None])
         return out
 
 
@@ -163,10 +176,11 @@ class NumpyEngine:
 _DEFECT_KEY = 1 << 40
 
 
-def _slice(st: defect_sampling.Strata, k: slice) -> defect_sampling.Strata:
+def _take(st: defect_sampling.Strata, k: NDArray) -> defect_sampling.Strata:
     return defect_sampling.Strata(
-        st.row[k], st.col[k], st.u[k], st.v[k], st.su[k], st.sv[k], st.centre[k], st.half
-    )
+        st.row[k], st.col[k], st.u[k], st.v[k], st.su[k], st.sv[k], st.centre[k], st.half,
+        st.density[k],
+    )  # fmt: skip
 
 
 class _Context:
@@ -183,6 +197,7 @@ class _Context:
         else:
             self.pattern = screen_pattern(scene)
             self.points = _hammersley(engine.quality.lobe_samples)
+            self._points = {len(self.points): self.points}
 
     def brdf(self, nrm: NDArray, to_light: NDArray, to_view: NDArray, alb: NDArray) -> NDArray:
         m = self.mat
@@ -196,11 +211,17 @@ class _Context:
         return rad.reshape(*rays.directions.shape[:3], 3)
 
     def shade_dirs(
-        self, d: NDArray, su: NDArray | float, sv: NDArray | float, key: int | None
+        self,
+        d: NDArray,
+        su: NDArray | float,
+        sv: NDArray | float,
+        key: int | None,
+        lobes: int | None = None,
     ) -> NDArray:
         """Radiance (N, 3) along camera rays d (N, 3), each a sample standing for a stratum of
         su x sv pixels (the pattern's box); ``key`` seeds the screen's lobe rotations (None:
-        by the first valid ray's index, as the main sub-samples are)."""
+        by the first valid ray's index, as the main sub-samples are); ``lobes``: the screen's
+        lobe samples per ray (None: the preset's)."""
         scene = self.scene
         p0, hit = plate.intersect_plane(plate.camera(scene).origin_mm, d)
         valid = hit & plate.on_plate(scene, p0[:, 0], p0[:, 1])
@@ -217,7 +238,9 @@ class _Context:
                 fv = np.broadcast_to(sv, d.shape[:1])[idx]
                 rad[idx] = self._projector(pi, di, nrm, alb, fu, fv)
             else:
-                rad[idx] = self._screen(pi, -di, nrm, alb, int(idx[0]) if key is None else key)
+                rad[idx] = self._screen(
+                    pi, -di, nrm, alb, int(idx[0]) if key is None else key, lobes
+                )
         return rad
 
     def _projector(
@@ -243,7 +266,8 @@ class _Context:
 
         With ``Quality.prefilter`` each look-up is the mean of the pattern over the sample's
         share of the screen: a square of area r^2 / (cos_screen x K x pdf) (the solid angle one
-        of K samples of density ``pdf`` stands for), capped at the screen's side. This is the
+        of K samples of density ``pdf`` stands for; K is the preset's ``lobe_samples`` also
+        where a defect stratum takes fewer), capped at the screen's side. This is the
         filtered (mip-like) look-up that keeps a few dozen lobe samples from aliasing 0.1 mm
         regions; without it, point look-ups.
         """
@@ -255,7 +279,7 @@ class _Context:
         side = screen_side_mm(self.scene)
         seen = (t > 0) & (np.abs(a) <= side / 2) & (np.abs(b) <= side / 2)
         if self.engine.quality.prefilter and pdf is not None:
-            k = to_light.shape[1]
+            k = self.engine.quality.lobe_samples
             area = np.divide(
                 t * t, np.maximum(den, 1e-9) * k * pdf, out=np.full(t.shape, side**2), where=pdf > 0
             )
@@ -265,12 +289,17 @@ class _Context:
             value = self.pattern.lookup(a, b)
         return np.where(seen[..., None], value, 0.0) * (self.scene.irradiance / math.pi)
 
-    def _screen(self, p: NDArray, v: NDArray, nrm: NDArray, alb: NDArray, key: int):
+    def _screen(
+        self, p: NDArray, v: NDArray, nrm: NDArray, alb: NDArray, key: int, lobes: int | None
+    ) -> NDArray:
         m = self.mat
-        k = len(self.points)
+        k = len(self.points) if lobes is None else lobes
+        if k not in self._points:
+            self._points[k] = _hammersley(k)
+        points = self._points[k]
         rng = np.random.default_rng([self.engine.seed, key])
         shift = rng.random((len(p), 2, 2))  # Cranley-Patterson rotations: specular, diffuse
-        u = (self.points[None, :, :] + shift[:, None, 0, :]) % 1.0  # (N, K, 2)
+        u = (points[None, :, :] + shift[:, None, 0, :]) % 1.0  # (N, K, 2)
         t1, t2 = _frame(nrm)
         basis = np.stack([t1, t2, nrm], axis=1)  # (N, 3, 3), rows are the frame's axes
         nv = _dot(nrm, v)
@@ -294,7 +323,7 @@ class _Context:
         pdf = d_h * nh / (4 * np.maximum(vh, optics.COS_FLOOR))
         spec = np.where(ok[..., None], wgt[..., None] * self._screen_radiance(p, to_l, pdf), 0.0)
         # Diffuse: cosine-weighted directions; the weight (1 - s) albedo cancels the pdf.
-        ud = (self.points[None, :, :] + shift[:, None, 1, :]) % 1.0
+        ud = (points[None, :, :] + shift[:, None, 1, :]) % 1.0
         r, phi = np.sqrt(ud[..., 0]), 2 * np.pi * ud[..., 1]
         cl = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - ud[..., 0])], axis=-1)
         dl = np.einsum("nkj,nji->nki", cl, basis)

@@ -142,6 +142,10 @@ class GlContext:
         self._colour: Any = None
         self._fbo_size = (0, 0)
         self._textures: dict[str, Any] = {}
+        # per context, what need not be repeated each draw: the key of what each texture holds
+        # (upload(key=...)), uniform locations per program, programs whose samplers are set
+        self._keys: dict[str, Any] = {}
+        self._locations: dict[tuple[int, str], int] = {}
 
     @property
     def is_open(self) -> bool:
@@ -190,6 +194,8 @@ class GlContext:
         self._fbo = self._colour = self._vao = None
         self._fbo_size = (0, 0)
         self._textures = {}
+        self._keys = {}
+        self._locations = {}
 
     def program(self, defines: dict[str, Any]) -> Any:
         """Our program for these compile-time constants, compiled once per context."""
@@ -199,10 +205,15 @@ class GlContext:
             prog._add_to_context()
         return prog
 
-    def upload(self, name: str, data: np.ndarray) -> None:
-        """A float32 RGBA texture: (H, W, 4) as a 2D texture, (L, H, W, 4) as a 2D array."""
-        data = np.ascontiguousarray(data, dtype=np.float32)
+    def upload(self, name: str, data: np.ndarray, key: Any = None) -> None:
+        """A float32 RGBA texture: (H, W, 4) as a 2D texture, (L, H, W, 4) as a 2D array.
+        With a ``key`` equal to the last upload's key for ``name`` (same data), nothing is
+        done: the texture already holds it. ``key=None`` always uploads."""
         self._make_current()
+        if key is not None and self._keys.get(name) == key:
+            return
+        self._keys.pop(name, None)
+        data = np.ascontiguousarray(data, dtype=np.float32)
         gl.glActiveTexture(gl.GL_TEXTURE0 + _UNITS[name])
         target = gl.GL_TEXTURE_2D_ARRAY if data.ndim == 4 else gl.GL_TEXTURE_2D
         gl.glBindTexture(target, self._textures[name])
@@ -217,6 +228,16 @@ class GlContext:
         else:
             h, w, _ = data.shape
             gl.glTexImage2D(target, 0, gl.GL_RGBA32F, w, h, 0, gl.GL_RGBA, gl.GL_FLOAT, data)
+        if key is not None:
+            self._keys[name] = key
+
+    def _location(self, pid: int, name: str) -> int:
+        loc = self._locations.get((pid, name))
+        if loc is None:
+            loc = self._locations[(pid, name)] = int(gl.glGetUniformLocation(pid, name))
+            if name in _UNITS and loc != -1:  # samplers: fixed units, set once per program
+                gl.glUniform1i(loc, _UNITS[name])
+        return loc
 
     def _ensure_fbo(self, width: int, height: int) -> None:
         if self._fbo_size == (width, height):
@@ -254,12 +275,10 @@ class GlContext:
         gl.glDisable(gl.GL_MULTISAMPLE)
         pid = program._program_id
         gl.glUseProgram(pid)
-        for name, unit in _UNITS.items():
-            loc = gl.glGetUniformLocation(pid, name)
-            if loc != -1:
-                gl.glUniform1i(loc, unit)
+        for name in _UNITS:
+            self._location(pid, name)
         for name, value in ints.items():
-            loc = gl.glGetUniformLocation(pid, name)
+            loc = self._location(pid, name)
             if loc == -1:
                 continue
             if isinstance(value, tuple):
@@ -313,3 +332,5 @@ class GlContext:
         self._fbo = self._colour = self._vao = None
         self._fbo_size = (0, 0)
         self._textures = {}
+        self._keys = {}
+        self._locations = {}

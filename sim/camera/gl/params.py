@@ -80,23 +80,25 @@ def _tables(lighting: Lighting, side_mm: float) -> tuple[np.ndarray, np.ndarray,
     return values, summed_area(values), values.mean(axis=(0, 1))
 
 
+LayerKey = tuple[Lighting, float]  # a pattern and the side [mm] of the square it covers
+
+
 @dataclass
 class Packed:
     params: np.ndarray  # (ntiles, N_TEXELS, 4)
     pattern: np.ndarray  # (layers, rows, cols, 4)
     sat: np.ndarray  # (layers, rows + 1, cols + 1, 4)
     positions: np.ndarray  # (ntiles, max centres, 4)
+    # what the pattern and sat arrays hold (equal keys, equal arrays): the engine uploads them
+    # again only when it changes
+    layers: tuple[LayerKey, ...] = ()
 
 
-def pack(scenes: list[Scene]) -> Packed:
-    """Parameters, pattern layers and explicit defect centres of ``scenes`` (one tile each)."""
-    layers: dict[tuple[Lighting, float], int] = {}
-    tables: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    keys = [(s.lighting, pattern_side_mm(s)) for s in scenes]
-    for key in keys:
-        if key not in layers:
-            layers[key] = len(tables)
-            tables.append(_tables(*key))
+@functools.lru_cache(maxsize=8)
+def pattern_layers(keys: tuple[LayerKey, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The (pattern, sat) texture arrays of these layers, in order; built once per distinct
+    tuple (read-only: shared between calls)."""
+    tables = [_tables(*key) for key in keys]
     rmax = max(t[0].shape[0] for t in tables)
     cmax = max(t[0].shape[1] for t in tables)
     pattern = np.zeros((len(tables), rmax, cmax, 4), np.float32)
@@ -104,6 +106,20 @@ def pack(scenes: list[Scene]) -> Packed:
     for i, (values, table, _) in enumerate(tables):
         pattern[i, : values.shape[0], : values.shape[1], :3] = values
         sat[i, : table.shape[0], : table.shape[1], :3] = table
+    pattern.flags.writeable = False
+    sat.flags.writeable = False
+    return pattern, sat
+
+
+def pack(scenes: list[Scene]) -> Packed:
+    """Parameters, pattern layers and explicit defect centres of ``scenes`` (one tile each)."""
+    layers: dict[LayerKey, int] = {}
+    keys = [(s.lighting, pattern_side_mm(s)) for s in scenes]
+    for key in keys:
+        layers.setdefault(key, len(layers))
+    layer_keys = tuple(layers)
+    tables = [_tables(*key) for key in layer_keys]
+    pattern, sat = pattern_layers(layer_keys)
 
     explicit = [s.defects.positions_mm for s in scenes if s.defects.positions_mm is not None]
     npos = max((len(p) for p in explicit), default=0)
@@ -134,4 +150,4 @@ def pack(scenes: list[Scene]) -> Packed:
             [*tables[layer][2], 0.0],
             [cam.width_px, cam.height_px, 0.0, 0.0],
         ]
-    return Packed(params, pattern, sat, positions)
+    return Packed(params, pattern, sat, positions, layer_keys)

@@ -89,7 +89,9 @@ void frame(vec3 n, out vec3 t, out vec3 b)
 // share of the screen, a square of area t^2 / (cos_screen K pdf) (pdf: the direction's density,
 // K samples), as numpy_engine._screen_radiance. (A mip-chain look-up is 2.5x faster
 // but biases the image by ~2% against the reference's exact box: not used.)
-vec3 screen_radiance(vec3 x, vec3 w, float pdf, Light lt, Pattern pt)
+// `share`: the number of samples whose share of the screen one look-up covers (LOBE_N; the
+// defect strata take fewer samples each but keep the preset's box, see defect_delta).
+vec3 screen_radiance(vec3 x, vec3 w, float pdf, float share, Light lt, Pattern pt)
 {
     float c = dot(w, lt.dir);
     if (c <= 1e-9) return vec3(0.0);
@@ -102,7 +104,7 @@ vec3 screen_radiance(vec3 x, vec3 w, float pdf, Light lt, Pattern pt)
     if (max(abs(s.x), abs(s.y)) > pt.half_w) return vec3(0.0);
 #ifdef PREFILTER_ON
     float side = 2.0 * pt.half_w;
-    float area = pdf > 0.0 ? t * t / (max(c, 1e-9) * float(LOBE_N) * pdf) : side * side;
+    float area = pdf > 0.0 ? t * t / (max(c, 1e-9) * share * pdf) : side * side;
     float width = min(sqrt(area), side);
     return pattern_box(s, vec2(0.5 * width), pt) * (u_irradiance / PI);
 #else
@@ -111,8 +113,10 @@ vec3 screen_radiance(vec3 x, vec3 w, float pdf, Light lt, Pattern pt)
 }
 
 // Screen emitter: the specular lobe importance-sampled (microfacet normals h ~ D cos, weight
-// s F G VH / (NV NH)), the diffuse term cosine-sampled (weight (1 - s) albedo), LOBE_N each.
-vec3 shade_screen(vec3 x, vec3 N, vec3 V, Mat mt, float albedo, Light lt, Pattern pt, vec4 rot)
+// s F G VH / (NV NH)), the diffuse term cosine-sampled (weight (1 - s) albedo), `count` each
+// (LOBE_N for the pixel's sub-samples; fewer on defect strata, see defect_lobe_count).
+vec3 shade_screen(vec3 x, vec3 N, vec3 V, Mat mt, float albedo, Light lt, Pattern pt, vec4 rot,
+                  int count)
 {
     float nv = dot(N, V);
     if (nv <= 0.0) return vec3(0.0);
@@ -120,8 +124,9 @@ vec3 shade_screen(vec3 x, vec3 N, vec3 V, Mat mt, float albedo, Light lt, Patter
     frame(N, T, B);
     vec3 spec = vec3(0.0), diff = vec3(0.0);
     float m2 = mt.m * mt.m;
-    for (int i = 0; i < LOBE_N; ++i) {
-        vec2 u0 = vec2((float(i) + 0.5) / float(LOBE_N), radical_inverse(uint(i)));
+    float share = float(LOBE_N);
+    for (int i = 0; i < count; ++i) {
+        vec2 u0 = vec2((float(i) + 0.5) / float(count), radical_inverse(uint(i)));
         vec2 u = fract(u0 + rot.xy);
         float u1 = min(u.x, 1.0 - 1.2e-7);  // u1 = 1 would give tan^2 = Inf
         float phi = 2.0 * PI * u.y;
@@ -142,16 +147,16 @@ vec3 shade_screen(vec3 x, vec3 N, vec3 V, Mat mt, float albedo, Light lt, Patter
             float D = beckmann_d(ch, tan2, mt.m);
             float pdf = D * ch / (4.0 * max(vh, COS_FLOOR));
             float wgt = mt.s * F * G * vh / (max(nv, COS_FLOOR) * ch);
-            spec += wgt * screen_radiance(x, L, pdf, lt, pt);
+            spec += wgt * screen_radiance(x, L, pdf, share, lt, pt);
         }
         vec2 ud = fract(u0 + rot.zw);
         float r = sqrt(ud.x);
         float phd = 2.0 * PI * ud.y;
         float cz = sqrt(max(1.0 - ud.x, 0.0));
         vec3 Ld = r * cos(phd) * T + r * sin(phd) * B + cz * N;
-        diff += screen_radiance(x, Ld, cz / PI, lt, pt);
+        diff += screen_radiance(x, Ld, cz / PI, share, lt, pt);
     }
-    return (spec + (1.0 - mt.s) * albedo * diff) / float(LOBE_N);
+    return (spec + (1.0 - mt.s) * albedo * diff) / float(count);
 }
 
 // The unit camera ray through image coordinates uv [px from the top-left]; D unnormalised.
@@ -164,8 +169,8 @@ vec3 ray_dir(vec2 uv, Cam cam, out vec3 D)
 }
 
 // One sample standing for a stratum of sub_px pixels (the pattern's box), centred at uv.
-vec3 shade_sample(vec2 uv, vec2 sub_px, vec4 rot, Cam cam, Light lt, Mat mt, Defect df,
-                  Pattern pt, float plate)
+vec3 shade_sample(vec2 uv, vec2 sub_px, vec4 rot, int count, Cam cam, Light lt, Mat mt,
+                  Defect df, Pattern pt, float plate)
 {
     vec3 D;
     vec3 d = ray_dir(uv, cam, D);
@@ -190,7 +195,7 @@ vec3 shade_sample(vec2 uv, vec2 sub_px, vec4 rot, Cam cam, Light lt, Mat mt, Def
     float albedo = colour ? mt.defect_albedo : mt.albedo;
 
 #ifdef EMITTER_SCREEN
-    return shade_screen(x, N, V, mt, albedo, lt, pt, rot) * cam.exposure;
+    return shade_screen(x, N, V, mt, albedo, lt, pt, rot, count) * cam.exposure;
 #else
 
     // projector: the pattern value where the light ray through x meets z = 0
@@ -246,6 +251,62 @@ vec2 mm_per_px(vec2 uv, Cam cam)
     return vec2(abs(dpdu.x), abs(dpdv.y));
 }
 
+// Lobe (and diffuse) samples of each screen stratum: the preset's LOBE_N x SS_N^2 per pixel
+// spread over the strata a whole pixel holds at this overlap's density (per_px: strata per px
+// along each axis), at least 1, at most LOBE_N (sim.camera.defect_sampling.lobe_count, the
+// reference). Neighbouring overlaps get the same count, so SIMD lanes run loops of one length.
+int defect_lobe_count(vec2 per_px)
+{
+    float budget = float(LOBE_N * SS_N * SS_N);
+    float per = ceil(budget / max(per_px.x * per_px.y, 1.0) - 1e-3);
+    return int(clamp(per, 1.0, float(LOBE_N)));
+}
+
+#ifndef FULL_PATH
+// L_def - L_flat of one stratum on the cheap path (the hit x = p on z = 0 for both): what the
+// two shade_sample calls of the full path give, with the ray, the plane hit and (projector) the
+// pattern box computed once, and exactly 0 where the defect does not change the surface there
+// (outside a crater's disc or a crack's groove: same normal, same albedo, same point).
+vec3 defect_delta(vec2 uv, vec2 sub_px, vec4 rot, int count, Cam cam, Light lt, Mat mt,
+                  Defect df, Pattern pt, float plate)
+{
+    vec3 D;
+    vec3 d = ray_dir(uv, cam, D);
+    float dl = length(D);
+    float t0 = -cam.pos.z / d.z;
+    vec3 p = cam.pos + t0 * d;
+    float half_plate = 0.5 * plate;
+    if (abs(p.x) > half_plate || abs(p.y) > half_plate) return vec3(0.0);  // background
+    bool colour;
+    vec3 hg = height_grad(p.xy, df, plate, colour);
+    if (hg == vec3(0.0) && !colour) return vec3(0.0);
+    vec3 N = normal_from_grad(hg.yz);
+    vec3 Nf = normal_from_grad(vec2(0.0));
+    vec3 V = -d;
+    float albedo = colour ? mt.defect_albedo : mt.albedo;
+#ifdef EMITTER_SCREEN
+    return shade_screen(p, N, V, mt, albedo, lt, pt, rot, count) * cam.exposure
+         - shade_screen(p, Nf, V, mt, mt.albedo, lt, pt, rot, count) * cam.exposure;
+#else
+    vec3 L = lt.dir;
+    vec2 q = p.xy;
+    if (p.z < 0.0) q -= (p.z / max(L.z, 1e-12)) * L.xy;
+    vec3 E;
+#ifdef PREFILTER_ON
+    float tD = t0 / dl;
+    vec3 dpdu = tD * (cam.right - D * (cam.right.z / D.z));
+    vec3 dpdv = tD * (cam.up - D * (cam.up.z / D.z));
+    vec2 half_mm = 0.5 * sub_px * vec2(abs(dpdu.x), abs(dpdv.y));
+    E = pattern_box(q, half_mm, pt);
+#else
+    E = pattern_point(q, pt);
+#endif
+    return brdf_cos(N, L, V, mt.n, mt.k, mt.m, mt.s, albedo) * u_irradiance * E * cam.exposure
+         - brdf_cos(Nf, L, V, mt.n, mt.k, mt.m, mt.s, mt.albedo) * u_irradiance * E * cam.exposure;
+#endif
+}
+#endif
+
 vec3 defect_one(vec2 c, vec2 hb, ivec2 px, inout int k, int tile, Cam cam, Light lt, Mat mt,
                 Defect df, Defect plain, Pattern pt, float plate)
 {
@@ -258,9 +319,14 @@ vec3 defect_one(vec2 c, vec2 hb, ivec2 px, inout int k, int tile, Cam cam, Light
     vec2 per_px = max(vec2(float(SS_N)), mm_per_px(0.5 * (lo + hi), cam) / DEFECT_PITCH_MM);
     ivec2 n = ivec2(clamp(ceil(ext * per_px - 1e-3), vec2(1.0), vec2(256.0)));
     vec2 s = ext / vec2(n);
+    int count = defect_lobe_count(per_px);
     vec3 acc = vec3(0.0);
-    for (int j = 0; j < n.y; ++j) {
-        for (int i = 0; i < n.x; ++i) {
+    // one flat loop over the n.x x n.y strata (i fastest): neighbouring pixels of a SIMD block
+    // have different n, and a nested loop would run max(n.x) x max(n.y) for all of them
+    int total = n.x * n.y;
+    for (int idx = 0; idx < total; ++idx) {
+        {
+            int j = idx / n.x, i = idx - j * n.x;
             vec2 uv = lo + (vec2(float(i), float(j)) + 0.5) * s;
             vec3 D;
             vec3 d = ray_dir(uv, cam, D);
@@ -273,8 +339,12 @@ vec3 defect_one(vec2 c, vec2 hb, ivec2 px, inout int k, int tile, Cam cam, Light
             vec4 rot = vec4(0.0);
 #endif
             k += 1;
-            acc += shade_sample(uv, s, rot, cam, lt, mt, df, pt, plate)
-                 - shade_sample(uv, s, rot, cam, lt, mt, plain, pt, plate);
+#ifdef FULL_PATH
+            acc += shade_sample(uv, s, rot, count, cam, lt, mt, df, pt, plate)
+                 - shade_sample(uv, s, rot, count, cam, lt, mt, plain, pt, plate);
+#else
+            acc += defect_delta(uv, s, rot, count, cam, lt, mt, df, pt, plate);
+#endif
         }
     }
     return acc * (s.x * s.y);
@@ -368,7 +438,8 @@ void main()
 #else
             vec4 rot = vec4(0.0);
 #endif
-            c += shade_sample(uv, vec2(1.0 / float(SS_N)), rot, cam, lt, mt, plain, pt, plate);
+            c += shade_sample(uv, vec2(1.0 / float(SS_N)), rot, LOBE_N, cam, lt, mt, plain, pt,
+                              plate);
         }
     }
     c /= float(SS_N * SS_N);
