@@ -102,3 +102,17 @@ def test_fewer_lobe_samples_on_strata_keep_the_defect_terms_expectation() -> Non
     se = np.sqrt(a.var(axis=0) / len(a) + b.var(axis=0) / len(b))
     assert np.abs(a.mean(axis=0)).min() > 0  # the craters change the image
     assert (np.abs(a.mean(axis=0) - b.mean(axis=0)) <= 4 * se + 1e-9).all()
+
+
+def test_strata_sum_their_boxes_directly_where_the_pitch_is_under_a_region() -> None:
+    # 1 px/mm: the pixel's sub-samples span several 0.3 mm regions (summed-area table), the
+    # 0.05 mm strata never more than one (their 2 x 2 overlaps, exact)
+    # (the cheap path: the full path's strata shade with and without the defect separately)
+    with GlEngine("standard", full_path=False) as eng:
+        assert eng._variant(PROJECTOR) == ("BOX_SAT", "STRATA_DIRECT")
+        coarse = PROJECTOR.with_(lighting=Lighting("linear-x", 0.1, 10))
+        assert "STRATA_DIRECT" not in GlEngine("draft", full_path=False)._variant(coarse)
+        got = eng.render(PROJECTOR)
+    ref = NumpyEngine("standard", path="cheap").render(PROJECTOR)
+    rel = float(np.sqrt(np.mean((got.astype(np.float64) - ref) ** 2)) / ref.mean())
+    assert rel < 2e-4

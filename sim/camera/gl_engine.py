@@ -163,6 +163,11 @@ class GlEngine:
         v: tuple[str, ...] = ("EMITTER_SCREEN", "BOX_SAT") if scene.emitter == "screen" else ()
         if scene.emitter == "projector" and gp.max_footprint_regions(scene, self.quality) > 0.98:
             v = ("BOX_SAT",)
+            # a defect stratum's box is at most the pitch wide (to 0.2 %: the count's ceil and
+            # the Jacobian across one pixel): well under a region, its 2 x 2 overlaps are exact
+            pitch = self.quality.defect_pitch_mm
+            if 0 < pitch * 1.02 <= 0.98 * scene.lighting.rog_mm:
+                v = ("BOX_SAT", "STRATA_DIRECT")
         return (*v, "FULL_PATH") if full and plate.has_relief(scene.defects) else v
 
     def _draw_tiles(

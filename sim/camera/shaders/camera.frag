@@ -297,7 +297,11 @@ vec3 defect_delta(vec2 uv, vec2 sub_px, vec4 rot, int count, Cam cam, Light lt, 
     vec3 dpdu = tD * (cam.right - D * (cam.right.z / D.z));
     vec3 dpdv = tD * (cam.up - D * (cam.up.z / D.z));
     vec2 half_mm = 0.5 * sub_px * vec2(abs(dpdu.x), abs(dpdv.y));
+#ifdef STRATA_DIRECT
+    E = pattern_box_overlaps(q, half_mm, pt);  // 4 fetches, not the table's 16
+#else
     E = pattern_box(q, half_mm, pt);
+#endif
 #else
     E = pattern_point(q, pt);
 #endif

@@ -56,18 +56,24 @@ vec3 sat_at(vec2 c, Pattern pt)
 //   most 2 x 2 regions, summed from their overlaps directly (exact, no cancellation);
 // - BOX_SAT: the summed-area table (bilinear between corners: the exact integral), which holds
 //   sums of (value - layer mean) so the four-corner difference loses little in float32.
-vec3 pattern_box(vec2 centre, vec2 half_mm, Pattern pt)
+// The defect strata's boxes are at most the defect pitch wide: with STRATA_DIRECT (pitch well
+// under a region) they use the overlaps even where the pixel's sub-samples need the table.
+// The box's corners in region coordinates, clipped: a top-left, b bottom-right.
+void box_corners(vec2 centre, vec2 half_mm, Pattern pt, out vec2 a, out vec2 b)
 {
     vec2 lim = vec2(float(pt.cols), float(pt.rows));
-    vec2 a = region_coords(centre - vec2(half_mm.x, -half_mm.y), pt);  // top-left
-    vec2 b = region_coords(centre + vec2(half_mm.x, -half_mm.y), pt);  // bottom-right
+    a = region_coords(centre - vec2(half_mm.x, -half_mm.y), pt);  // top-left
+    b = region_coords(centre + vec2(half_mm.x, -half_mm.y), pt);  // bottom-right
     a = clamp(a, vec2(0.0), lim - 1e-3);
     b = max(clamp(b, vec2(0.0), lim), a + 1e-3);
+}
+
+// A box at most one region wide on both axes, summed from its (at most 2 x 2) overlaps.
+vec3 pattern_box_overlaps(vec2 centre, vec2 half_mm, Pattern pt)
+{
+    vec2 a, b;
+    box_corners(centre, half_mm, pt, a, b);
     vec2 ext = b - a;
-#ifdef BOX_SAT
-    vec3 s = sat_at(b, pt) - sat_at(vec2(a.x, b.y), pt) - sat_at(vec2(b.x, a.y), pt) + sat_at(a, pt);
-    return max(pt.mean + s / (ext.x * ext.y), vec3(0.0));
-#else
     ivec2 i0 = ivec2(floor(a));
     vec2 split = min(vec2(i0) + 1.0, b);
     vec2 w0 = split - a;
@@ -77,5 +83,25 @@ vec3 pattern_box(vec2 centre, vec2 half_mm, Pattern pt)
              + w0.x * w1.y * region_value(i0 + ivec2(0, 1), pt)
              + w1.x * w1.y * region_value(i0 + ivec2(1, 1), pt);
     return acc / (ext.x * ext.y);
+}
+
+#ifdef BOX_SAT
+// Any box, from the summed-area table (4 corners x 4 fetches).
+vec3 pattern_box_sat(vec2 centre, vec2 half_mm, Pattern pt)
+{
+    vec2 a, b;
+    box_corners(centre, half_mm, pt, a, b);
+    vec2 ext = b - a;
+    vec3 s = sat_at(b, pt) - sat_at(vec2(a.x, b.y), pt) - sat_at(vec2(b.x, a.y), pt) + sat_at(a, pt);
+    return max(pt.mean + s / (ext.x * ext.y), vec3(0.0));
+}
+#endif
+
+vec3 pattern_box(vec2 centre, vec2 half_mm, Pattern pt)
+{
+#ifdef BOX_SAT
+    return pattern_box_sat(centre, half_mm, pt);
+#else
+    return pattern_box_overlaps(centre, half_mm, pt);
 #endif
 }
