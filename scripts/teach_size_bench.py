@@ -1,10 +1,15 @@
 """How the false-reject rate moves with the number of taught parts, from a finished shift.
 
     .venv/bin/python scripts/teach_size_bench.py runs/s2-shift200 recipes/emblem-interlaced-xy.yaml 20 40 60 80
+    .venv/bin/python scripts/teach_size_bench.py --spread runs/s2-shift200 recipes/emblem-interlaced-xy.yaml 40
 
-Teaches each capture from the first N good parts' stored images (the shift's own production
-images, registered as the cell teaches), judges every other part with the recipe's detection
-settings, and prints a table (part level: a part is rejected when any capture has a blob).
+Teaches each capture from N good parts' stored images (the shift's own production images,
+registered as the cell teaches), judges every other part with the recipe's detection settings,
+and prints a table (part level: a part is rejected when any capture has a blob). The N parts are
+the first N by serial, or with ``--spread`` the N whose placements are most spread out
+(farthest-point sampling of their per-capture registration shifts, a proxy for the placement):
+a teach set that covers the placement tolerance instead of sampling it. With --spread the
+judged parts lie inside the taught spread by construction, so its figure is optimistic.
 No rendering: it reads DIR/store. A benchmark, not a test.
 """
 
@@ -25,6 +30,8 @@ from cell.vision import compare as cmp
 
 
 def main(argv: list[str]) -> int:
+    spread = "--spread" in argv
+    argv = [a for a in argv if a != "--spread"]
     if len(argv) < 3:
         print(__doc__)
         return 2
@@ -54,10 +61,17 @@ def main(argv: list[str]) -> int:
         local_shift_px=d.local_shift_px,
     )
     good = sorted(s for s, bad in truth.items() if not bad)
+    shifts: dict[int, list[float]] = {}
+    for serial, dx, dy in db.execute(
+        "SELECT p.serial, c.dx_px, c.dy_px FROM captures c JOIN parts p ON p.id = c.part_id"
+        " ORDER BY c.idx"
+    ):
+        shifts.setdefault(int(serial), []).extend([dx or 0.0, dy or 0.0])
     bad = sorted(s for s, is_bad in truth.items() if is_bad)
     print(f"{'taught':>6} {'good judged':>11} {'rejected':>8} {'rate':>6} {'defective NOK':>13}")
     for n in sizes:
-        train, test = good[:n], good[n:]
+        order = _spread_order(good, shifts, n) if spread else good
+        train, test = order[:n], order[n:]
         nok = dict.fromkeys(test + bad, False)
         for idx in range(len(recipe.captures)):
             model = teach_capture([image(s, idx) for s in train], thresholds_of(recipe))
@@ -73,6 +87,19 @@ def main(argv: list[str]) -> int:
         caught = sum(nok[s] for s in bad)
         print(f"{n:>6} {len(test):>11} {rejected:>8} {rate:>6.1%} {caught:>6}/{len(bad)}")
     return 0
+
+
+def _spread_order(good: list[int], shifts: dict[int, list[float]], n: int) -> list[int]:
+    """The n most spread-out parts first (farthest-point sampling), then the rest."""
+    x = np.array([shifts[s] for s in good])
+    chosen = [int(np.argmax(np.linalg.norm(x - x.mean(axis=0), axis=1)))]
+    dist = np.linalg.norm(x - x[chosen[0]], axis=1)
+    while len(chosen) < min(n, len(good)):
+        k = int(np.argmax(dist))
+        chosen.append(k)
+        dist = np.minimum(dist, np.linalg.norm(x - x[k], axis=1))
+    rest = [s for k, s in enumerate(good) if k not in set(chosen)]
+    return [good[k] for k in chosen] + rest
 
 
 if __name__ == "__main__":
