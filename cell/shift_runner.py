@@ -224,8 +224,14 @@ async def _teach(
     noise, through the same engine and devices as the shift."""
     plan = compile_plan(recipe, pose_for, projector_px_per_mm, joints_for)
     images: list[list[Any]] = [[] for _ in recipe.captures]
+    design = None
+    if opts.teach_design == "tolerance":
+        from sim.camera.twin_wiring import tolerance_design
+
+        design = tolerance_design(opts.teach, opts.placement_jitter_mm, opts.placement_jitter_deg)
     for i in tqdm(range(opts.teach), desc="teach", unit="part", disable=not progress):
-        camera.set_part(world.golden, new_placement=True)
+        camera.set_part(world.golden)
+        camera.new_placement(None if design is None else tuple(float(v) for v in design[i]))
         record = await engine.run(plan, None, PartInfo(serial=-(i + 1), recipe_id=recipe.id))
         for rec in record.captures:
             if rec.frame is None:

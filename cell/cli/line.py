@@ -51,6 +51,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=0.05,
         help="placement error of each part about its normal, std dev [deg]",
     )
+    p.add_argument(
+        "--teach-design",
+        choices=("random", "tolerance"),
+        default="random",
+        help="teach placements: random like production, or spread over +-2.5 sigma of the "
+        "placement tolerance (covers the tail where glints switch on; docs/shift.md)",
+    )
     p.add_argument("--no-images", action="store_true", help="do not keep capture PNGs in the store")
     p.set_defaults(func=run)
 
@@ -88,5 +95,6 @@ def options(args: argparse.Namespace) -> ShiftOptions:
         robot_speed=args.robot_speed,
         placement_jitter_mm=args.jitter_mm,
         placement_jitter_deg=args.jitter_deg,
+        teach_design=args.teach_design,
         save_images=not args.no_images,
     )

@@ -51,6 +51,7 @@ from sim.camera.twin_wiring import (
     ProjectorView,
     Renderer,
     make_renderer,
+    placement_at,
     placement_pose,
     tcp_in_part_mm,
     view_from_framebuffer,
@@ -65,6 +66,7 @@ __all__ = [
     "Renderer",
     "SimCamera",
     "make_renderer",
+    "placement_at",
     "placement_pose",
     "tcp_in_part_mm",
     "view_from_framebuffer",
@@ -221,11 +223,15 @@ class SimCamera(DeviceBase):
         if new_placement:
             self.new_placement()
 
-    def new_placement(self) -> np.ndarray:
-        """Draw the next seeded placement error (the part was taken out and put back)."""
-        self.placement = placement_pose(
-            self._placement_rng, self.placement_jitter_mm, self.placement_jitter_deg
-        )
+    def new_placement(self, at: tuple[float, float, float] | None = None) -> np.ndarray:
+        """Draw the next seeded placement error (the part was taken out and put back), or put
+        the part at ``at`` = (dx [mm], dy [mm], yaw [deg]), as a designed teach does."""
+        if at is not None:
+            self.placement = placement_at(*at)
+        else:
+            self.placement = placement_pose(
+                self._placement_rng, self.placement_jitter_mm, self.placement_jitter_deg
+            )
         return self.placement
 
     def scene(self, camera_pose: np.ndarray, view: ProjectorView) -> MeshScene:

@@ -100,7 +100,32 @@ def placement_pose(rng: np.random.Generator, sigma_mm: float, sigma_deg: float) 
     """A random placement error of the part on its fixture: in-plane shift (x, y) and yaw about
     the part's z, each Gaussian with the given standard deviation."""
     dx, dy = rng.normal(0.0, sigma_mm, 2) if sigma_mm > 0 else (0.0, 0.0)
-    yaw = math.radians(rng.normal(0.0, sigma_deg)) if sigma_deg > 0 else 0.0
+    yaw_deg = rng.normal(0.0, sigma_deg) if sigma_deg > 0 else 0.0
+    return placement_at(float(dx), float(dy), float(yaw_deg))
+
+
+def tolerance_design(n: int, sigma_mm: float, sigma_deg: float, k: float = 2.5) -> np.ndarray:
+    """n placements (dx, dy [mm], yaw [deg]) spread evenly over the tolerance box +-k sigma: a
+    Halton sequence in bases 2, 3, 5. For teaching: a variation model taught from random
+    placements misses the tail where glints switch on; one taught over the tolerance covers it
+    (docs/shift.md)."""
+
+    def halton(i: int, base: int) -> float:
+        f, r = 1.0, 0.0
+        while i > 0:
+            f /= base
+            r += f * (i % base)
+            i //= base
+        return r
+
+    u = np.array([[halton(i + 1, b) for b in (2, 3, 5)] for i in range(n)])
+    scale = np.array([sigma_mm, sigma_mm, sigma_deg]) * k
+    return (2.0 * u - 1.0) * scale
+
+
+def placement_at(dx_mm: float, dy_mm: float, yaw_deg: float) -> np.ndarray:
+    """The placement pose of an in-plane shift and a yaw about the part's z."""
+    dx, dy, yaw = dx_mm, dy_mm, math.radians(yaw_deg)
     t = np.eye(4)
     c, s = math.cos(yaw), math.sin(yaw)
     t[:2, :2] = [[c, -s], [s, c]]
