@@ -310,7 +310,7 @@ def needs_parallax(scene: Scene) -> bool:
     if not has_relief(scene.defects):
         return False
     view = max_view_angle_deg(scene)
-    angle = view if scene.emitter == "screen" else max(view, scene.light_deg)
+    angle = view if scene.emitter == "screen" else max(view, abs(scene.light_deg))
     if angle >= 90:
         return True
     if max_slope(scene.defects) * math.tan(math.radians(view)) > PARALLAX_FRACTION:
@@ -326,7 +326,8 @@ def needs_parallax(scene: Scene) -> bool:
 
 
 def light_direction(scene: Scene) -> NDArray[np.float64]:
-    """Unit vector towards the light (+x side, light_deg from the normal)."""
+    """Unit vector towards the light (+x side, light_deg from the normal; a negative light_deg
+    puts it on the camera's side, -x)."""
     a = math.radians(scene.light_deg)
     return np.array([math.sin(a), 0.0, math.cos(a)])
 
