@@ -9,7 +9,8 @@ Geometry conventions of the study (docs/camera-twin.md has the figure):
   normal +z, x to the right, y up (as seen from the camera at 0 deg).
 - Camera and lighting lie in the x-z plane of incidence, on opposite sides of the normal: the
   camera at ``view_deg`` from the normal on the -x side, the light at ``light_deg`` on the +x side,
-  so ``view_deg == light_deg`` is the mirror (bright-field) direction.
+  so ``view_deg == light_deg`` is the mirror (bright-field) direction. A negative ``light_deg``
+  puts the light on the camera's side (-x), as in a cell whose projector rides beside the camera.
 - The camera looks at the plate's centre from ``camera_distance_mm``; its scale ``px_per_mm`` is
   measured at the centre, perpendicular to the optical axis. The image covers the plate's whole
   projection plus ``margin_px``.

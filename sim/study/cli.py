@@ -3,6 +3,8 @@
     cell study run --out runs/study-full                   # the full 68,000-image sweep
     cell study run --out runs/s --materials metal --scales 15 --view-deg 0:90:30
     cell study run --out runs/study2 --chi-dn 1,4,8,16 --report  # rates at 4 thresholds
+    cell study run --out runs/s41 --exposure-x 4.17 --materials metal --patterns interlaced-xy \
+        --rog-mm 0.6 --scales 15 --chi-dn 1,6,7,8,16   # what a recipe exposing 41.7 ms records
     cell study report runs/study-full [--to docs/study]
 
 Numeric options take lists or START:STOP:STEP ranges (STOP included when on a step). A run is
@@ -99,6 +101,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     run.add_argument("--quality", choices=tuple(PRESETS), default="standard")
     run.add_argument(
+        "--exposure-x",
+        type=float,
+        default=1.0,
+        help="expose this many times the study's fixed exposure (default 1: the paper's study; "
+        "a recipe exposing 41.7 ms against the study's 10 ms is 4.17)",
+    )
+    run.add_argument(
         "--chi-dn",
         type=_chis,
         default=(1,),
@@ -150,6 +159,7 @@ def _run(args: argparse.Namespace) -> int:
             view_deg=args.view_deg,
             light_deg=args.light_deg,
             defects=args.defects,
+            exposure=sw.STUDY_EXPOSURE * args.exposure_x,
         )
     except ValueError as exc:
         print(f"cell study run: {exc}", file=sys.stderr)

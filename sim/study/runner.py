@@ -286,6 +286,21 @@ def _check_chis(path: Path, chis: tuple[int, ...], runs: list[dict[str, Any]]) -
             )
 
 
+def _check_exposure(path: Path, exposure: float, runs: list[dict[str, Any]]) -> None:
+    """One table, one exposure: rows are keyed without it (runs before --exposure-x used the
+    study's)."""
+    from sim.camera.sensor import STUDY_EXPOSURE
+
+    if not path.exists() or not runs:
+        return
+    had = {float(r.get("sweep", {}).get("exposure", STUDY_EXPOSURE)) for r in runs}
+    if any(abs(e - exposure) > 1e-9 * exposure for e in had):
+        raise ValueError(
+            f"{path} was computed at exposure {sorted(had)}; this run asks for {exposure}. "
+            "Use another --out (one table never mixes exposures)."
+        )
+
+
 def _read_runs(out_dir: Path) -> list[dict[str, Any]]:
     p = out_dir / RUNS_NAME
     if not p.exists():
@@ -322,6 +337,7 @@ def run_study(
     existing = results.read_rows(path, repair=True)
     _check_table(existing, engine, quality, path)
     _check_chis(path, chi_dn, _read_runs(out_dir))
+    _check_exposure(path, sweep.exposure, _read_runs(out_dir))
     cols = results.columns(chi_dn)
     done = {results.row_key(r) for r in existing}
     todo = list(pending_cases(sweep.cases(), done))

@@ -57,8 +57,9 @@ class Case:
     view_deg: float
     light_deg: float
     defects: tuple[DefectKind, ...] = STUDY_DEFECTS
+    exposure: float = STUDY_EXPOSURE
 
-    def scene(self, defect: DefectKind = "none", exposure: float = STUDY_EXPOSURE) -> Scene:
+    def scene(self, defect: DefectKind = "none", exposure: float | None = None) -> Scene:
         return Scene(
             material=MATERIALS[self.material],
             lighting=self.config.lighting(),
@@ -67,7 +68,7 @@ class Case:
             light_deg=self.light_deg,
             px_per_mm=self.px_per_mm,
             emitter="projector",
-            exposure=exposure,
+            exposure=self.exposure if exposure is None else exposure,
         )
 
     @property
@@ -106,8 +107,13 @@ class Sweep:
     view_deg: tuple[float, ...] = STUDY_ANGLES
     light_deg: tuple[float, ...] = STUDY_ANGLES
     defects: tuple[DefectKind, ...] = STUDY_DEFECTS
+    # The paper's study keeps one exposure; a cell's recipe may expose longer (a multiple of it,
+    # ``cell study run --exposure-x``) to see what that recipe's camera records.
+    exposure: float = STUDY_EXPOSURE
 
     def __post_init__(self) -> None:
+        if not (self.exposure > 0 and self.exposure < float("inf")):
+            raise ValueError(f"exposure must be finite and > 0, got {self.exposure}")
         for m in self.materials:
             if m not in MATERIALS:
                 raise ValueError(f"unknown material {m!r}; expected one of {', '.join(MATERIALS)}")
@@ -118,9 +124,14 @@ class Sweep:
                 )
         if not self.defects:
             raise ValueError("a sweep needs at least one defect kind")
-        for a in (*self.view_deg, *self.light_deg):
+        for a in self.view_deg:
             if not 0.0 <= a <= 90.0:
-                raise ValueError(f"angles must lie in 0..90 deg, got {a}")
+                raise ValueError(f"viewing angles must lie in 0..90 deg, got {a}")
+        # A negative lighting angle puts the light on the camera's side of the normal (the
+        # paper's study has it opposite; a cell's projector beside the camera does not).
+        for a in self.light_deg:
+            if not -90.0 <= a <= 90.0:
+                raise ValueError(f"lighting angles must lie in -90..90 deg, got {a}")
         for s in self.scales:
             if not s > 0:
                 raise ValueError(f"scales must be > 0 px/mm, got {s}")
@@ -134,7 +145,9 @@ class Sweep:
                 for scale in self.scales:
                     for view in self.view_deg:
                         for light in self.light_deg:
-                            yield Case(material, config, scale, view, light, self.defects)
+                            yield Case(
+                                material, config, scale, view, light, self.defects, self.exposure
+                            )
 
     @property
     def case_count(self) -> int:
