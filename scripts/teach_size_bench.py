@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/teach_size_bench.py runs/s2-shift200 recipes/emblem-interlaced-xy.yaml 20 40 60 80
     .venv/bin/python scripts/teach_size_bench.py --spread runs/s2-shift200 recipes/emblem-interlaced-xy.yaml 40
+    .venv/bin/python scripts/teach_size_bench.py --envelope=3 runs/s2-shift200 recipes/emblem-interlaced-xy.yaml 40
 
 Teaches each capture from N good parts' stored images (the shift's own production images,
 registered as the cell teaches), judges every other part with the recipe's detection settings,
@@ -15,6 +16,7 @@ No rendering: it reads DIR/store. A benchmark, not a test.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sqlite3
 import sys
@@ -31,7 +33,8 @@ from cell.vision import compare as cmp
 
 def main(argv: list[str]) -> int:
     spread = "--spread" in argv
-    argv = [a for a in argv if a != "--spread"]
+    envelope = next((a for a in argv if a.startswith("--envelope")), None)
+    argv = [a for a in argv if a != "--spread" and not a.startswith(("--envelope", "--edge="))]
     if len(argv) < 3:
         print(__doc__)
         return 2
@@ -53,6 +56,13 @@ def main(argv: list[str]) -> int:
         return np.ascontiguousarray(raw[..., ::-1])
 
     d = recipe.detection
+    thresholds = thresholds_of(recipe)
+    if envelope:  # --envelope or --envelope=DN: the taught range widens the bands
+        margin = float(envelope.split("=", 1)[1]) if "=" in envelope else thresholds.envelope_dn
+        thresholds = dataclasses.replace(thresholds, envelope=True, envelope_dn=margin)
+    edge = next((a for a in argv if a.startswith("--edge=")), None)
+    if edge:  # --edge=N: the bands' dilation radius instead of the recipe's
+        thresholds = dataclasses.replace(thresholds, edge_px=int(edge.split("=", 1)[1]))
     settings = cmp.CompareSettings(
         min_quality=d.min_quality,
         max_shift_px=d.max_shift_px,
@@ -74,7 +84,7 @@ def main(argv: list[str]) -> int:
         train, test = order[:n], order[n:]
         nok = dict.fromkeys(test + bad, False)
         for idx in range(len(recipe.captures)):
-            model = teach_capture([image(s, idx) for s in train], thresholds_of(recipe))
+            model = teach_capture([image(s, idx) for s in train], thresholds)
             with ThreadPoolExecutor(2) as pool:
                 verdicts = pool.map(
                     lambda s, i=idx, m=model: (s, cmp.compare(m, image(s, i), settings).defective),

@@ -161,3 +161,40 @@ def test_a_glint_moved_by_placement_is_explained_by_a_local_shift_a_new_glint_is
     assert result.defective
     (blob,) = result.blobs
     assert abs(blob.centroid_px[0] - (100 - 6)) < 2 and abs(blob.centroid_px[1] - (180 - 6)) < 2
+
+
+def test_envelope_covers_a_glint_that_one_taught_part_showed():
+    """A glint of height g seen on 1 of 40 taught parts: mean + 5 std reaches only about
+    g (1/40 + 5/sqrt(40)) = 0.82 g, so the next part showing it is rejected; with the envelope
+    the taught maximum bounds the band."""
+    rng = np.random.default_rng(7)
+    goods = [np.clip(rng.normal(40, 1.0, (64, 64, 1)), 0, 255).astype(np.uint8) for _ in range(40)]
+    goods[3][30:33, 30:33] = 140  # the glint, on one taught part only
+    plain = teach(goods, ThresholdModel(abs_bright=6, var_bright=5, edge_px=0))
+    env = teach(goods, ThresholdModel(abs_bright=6, var_bright=5, edge_px=0, envelope=True))
+    part = goods[0].copy()
+    part[30:33, 30:33] = 138
+    assert (part[30:33, 30:33] > plain.upper[30:33, 30:33]).all()
+    assert (part[30:33, 30:33] <= env.upper[30:33, 30:33]).all()
+    # Where the taught images agree (noise only) the envelope moves few pixels, and little:
+    # only the tail of the noise reaches past mean + abs - envelope_dn.
+    quiet = (slice(0, 20), slice(0, 20))
+    for a, b in ((env.upper, plain.upper), (plain.lower, env.lower)):
+        widen = a[quiet].astype(int) - b[quiet].astype(int)
+        assert widen.min() >= 0 and widen.max() <= 2 and (widen > 0).mean() < 0.1
+
+
+def test_envelope_survives_save_and_load(tmp_path):
+    rng = np.random.default_rng(8)
+    goods = [np.clip(rng.normal(40, 2.0, (16, 16, 3)), 0, 255).astype(np.uint8) for _ in range(4)]
+    model = teach(goods, ThresholdModel(envelope=True, envelope_dn=2))
+    model.save(tmp_path / "m.npz")
+    back = VariationModel.load(tmp_path / "m.npz")
+    assert back.thresholds.envelope and back.thresholds.envelope_dn == 2
+    assert np.array_equal(back.upper, model.upper) and np.array_equal(back.lower, model.lower)
+    assert np.array_equal(back.hi, model.hi)
+
+
+def test_envelope_must_be_a_bool():
+    with pytest.raises(ValueError, match="envelope"):
+        ThresholdModel(envelope=1)  # type: ignore[arg-type]

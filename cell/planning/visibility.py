@@ -13,7 +13,12 @@ Lighting: the projector rides on the same tool at ``projector_offset_mm`` in the
 so the lighting angle of a face is the angle between its normal and the direction from the face
 to the projector; it follows from the cell's geometry and is never chosen. The study's light
 lies in the plane of incidence opposite the camera; in the cell it may lie off that plane, and the
-planner uses the two polar angles (viewing and lighting) as the study defines them.
+planner uses the two polar angles (viewing and lighting) as the study defines them. A study run
+with lighting angles on the camera's side too (negative ``light_deg``, ``cell study run
+--light-deg=-90:90:10``) tells the two apart: there a face whose projector lies on the camera's
+side of its normal (the directions to both, projected on the face's plane, point the same way)
+is looked up at minus its lighting angle. With the paper's study (0..90 only) every face is
+looked up at the opposite-side angle, the near-mirror approximation of docs/planning.md.
 
 A face counts as inspected when all of these hold (each kept as its own mask for diagnosis):
 front-facing (view angle < 90 deg), all three vertices project inside the sensor, the centroid
@@ -117,6 +122,17 @@ def project(rig: Rig, camera_to_part: np.ndarray, points_mm: np.ndarray) -> np.n
     return np.column_stack([u, v, z])
 
 
+def _signed_light(
+    normals: np.ndarray, to_cam: np.ndarray, to_proj: np.ndarray, light_deg: np.ndarray
+) -> np.ndarray:
+    """The study's lighting angle of each face: negative where the projector is on the camera's
+    side of the normal (their directions' components in the face's plane point the same way)."""
+    tc = to_cam - np.einsum("ij,ij->i", to_cam, normals)[:, None] * normals
+    tp = to_proj - np.einsum("ij,ij->i", to_proj, normals)[:, None] * normals
+    same = np.einsum("ij,ij->i", tc, tp) > 0.0
+    return np.where(same, -light_deg, light_deg)
+
+
 def _angle_deg(normals: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", normals, dirs), -1.0, 1.0)))
 
@@ -158,6 +174,7 @@ def evaluate(
     view_a = np.full((c, f), np.nan, np.float32)
     light_a = np.full((c, f), np.nan, np.float32)
     w, h = rig.sensor_px
+    same_side = bool(len(success.light_deg) and float(np.min(success.light_deg)) < 0.0)
     for i, vp in enumerate(views):
         cam = vp.position_mm
         proj_pos = vp.camera_to_part[:3, :3] @ np.asarray(rig.projector_offset_mm) + cam
@@ -175,12 +192,13 @@ def evaluate(
         to_proj = proj_pos - centroids
         to_proj /= np.linalg.norm(to_proj, axis=1, keepdims=True)
         la = _angle_deg(normals, to_proj)
+        lookup = _signed_light(normals, to_cam, to_proj, la) if same_side else la
         lit = np.zeros(f, bool)
         cand = np.flatnonzero(vis & (la < 90.0))
         lit[cand] = _unoccluded(rays, samples[cand], normals[cand], proj_pos)
         depth = project(rig, vp.camera_to_part, centroids)[:, 2]
         sc = rig.focal_px / np.where(depth > 0, depth, np.inf)
-        adm = success.admissible(sc, va, la, chi) & front
+        adm = success.admissible(sc, va, lookup, chi) & front
         masks["front"][i], masks["fov"][i], masks["vis"][i] = front, fov, vis
         masks["lit"][i], masks["adm"][i] = lit, adm
         scale[i], view_a[i], light_a[i] = sc, va, la

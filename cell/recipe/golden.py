@@ -57,7 +57,9 @@ class GoldenSet:
 
 def thresholds_of(recipe: Recipe) -> ThresholdModel:
     d = recipe.detection
-    return ThresholdModel(d.abs_bright, d.abs_dark, d.var_bright, d.var_dark, d.edge_px)
+    return ThresholdModel(
+        d.abs_bright, d.abs_dark, d.var_bright, d.var_dark, d.edge_px, d.envelope, d.envelope_dn
+    )
 
 
 def teach_capture(images: list[np.ndarray], thresholds: ThresholdModel) -> VariationModel:

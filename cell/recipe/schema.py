@@ -64,6 +64,8 @@ class Detection:
     strong_dn: float = 20.0
     merge_distance_mm: float = 1.0
     local_shift_px: int = 0
+    envelope: bool = False  # bands also hold the taught range (cell.vision.variation)
+    envelope_dn: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -286,6 +288,8 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
             dm, "merge_distance_mm", "detection", 0, 100, d0.merge_distance_mm
         ),
         local_shift_px=c.number(dm, "local_shift_px", "detection", 0, 8, d0.local_shift_px, True),
+        envelope=c.flag(dm, "envelope", "detection", d0.envelope),
+        envelope_dn=c.number(dm, "envelope_dn", "detection", 0, 4095, d0.envelope_dn),
     )
 
     gm = c.mapping(top.get("golden"), "golden", {"path", "version"})

@@ -13,6 +13,17 @@ variation. ``edge_px`` widens both bands by a grey dilation (upper) and erosion 
 (2 edge_px + 1)^2 neighbourhood: registration leaves sub-pixel residuals and the placement of a
 part moves its glints and edges slightly, which at a sharp edge of the pattern or silhouette
 would otherwise read as a deviation. A defect a few pixels wide still stands out.
+
+With ``envelope`` the bands also hold each pixel's taught range widened by ``envelope_dn``:
+
+    upper = max(upper, max_taught + envelope_dn),  lower = min(lower, min_taught - envelope_dn)
+
+Why: on a specular part some glints switch on only past some placement of the part. Taught over
+the placement tolerance, a few of N parts show such a glint; mean + k std of N samples holding one
+glint of height g reaches only about g (1/N + k / sqrt(N)), short of g for N = 40 and k = 5,
+so the next part placed there is rejected. Where the taught images agree (noise only) the range
+mostly stays inside mean +- max(abs, var std): only the noise's tail (a sample beyond
+abs - envelope_dn) widens a band, by a DN or two.
 """
 
 from __future__ import annotations
@@ -35,8 +46,12 @@ class ThresholdModel:
     var_bright: float = 4.0
     var_dark: float = 4.0
     edge_px: int = 1
+    envelope: bool = False
+    envelope_dn: float = 3.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.envelope, bool):
+            raise ValueError(f"threshold envelope must be true or false, got {self.envelope!r}")
         if int(self.edge_px) != self.edge_px or not 0 <= self.edge_px <= 5:
             raise ValueError(f"threshold edge_px must be an integer 0..5, got {self.edge_px}")
         for name, value in asdict(self).items():
@@ -51,6 +66,8 @@ class VariationModel:
 
     mean: np.ndarray
     std: np.ndarray
+    lo: np.ndarray  # taught per-pixel minimum and maximum (float32, like mean)
+    hi: np.ndarray
     upper: np.ndarray
     lower: np.ndarray
     samples: int
@@ -69,6 +86,8 @@ class VariationModel:
             tmp,
             mean=self.mean,
             std=self.std,
+            lo=self.lo,
+            hi=self.hi,
             samples=np.array(self.samples),
             thresholds=np.array(json.dumps(asdict(self.thresholds))),
             version=np.array(self.version),
@@ -80,6 +99,10 @@ class VariationModel:
     def load(path: Path) -> VariationModel:
         with np.load(path, allow_pickle=False) as z:
             thresholds = ThresholdModel(**json.loads(str(z["thresholds"])))
+            # Golden data taught before the envelope existed has no range: mean stands in (the
+            # envelope then adds nothing beyond the bands).
+            lo = z["lo"] if "lo" in z.files else z["mean"]
+            hi = z["hi"] if "hi" in z.files else z["mean"]
             return build(
                 z["mean"],
                 z["std"],
@@ -87,6 +110,8 @@ class VariationModel:
                 thresholds,
                 str(z["version"]),
                 np.dtype(str(z["dtype"])),
+                lo,
+                hi,
             )
 
 
@@ -97,14 +122,22 @@ def build(
     thresholds: ThresholdModel,
     version: str,
     dtype: np.dtype | None = None,
+    lo: np.ndarray | None = None,
+    hi: np.ndarray | None = None,
 ) -> VariationModel:
     dtype = dtype or np.dtype(np.uint8)
     top = float(np.iinfo(dtype).max)
+    lo = mean if lo is None else lo
+    hi = mean if hi is None else hi
     band_hi = np.maximum(thresholds.abs_bright, thresholds.var_bright * std)
     band_lo = np.maximum(thresholds.abs_dark, thresholds.var_dark * std)
+    up, low = mean + band_hi, mean - band_lo
+    if thresholds.envelope:
+        up = np.maximum(up, hi + thresholds.envelope_dn)
+        low = np.minimum(low, lo - thresholds.envelope_dn)
     # Saturated at the sensor's range: a pixel at full scale can never read brighter.
-    upper = np.clip(np.floor(mean + band_hi), 0, top).astype(dtype)
-    lower = np.clip(np.ceil(mean - band_lo), 0, top).astype(dtype)
+    upper = np.clip(np.floor(up), 0, top).astype(dtype)
+    lower = np.clip(np.ceil(low), 0, top).astype(dtype)
     if thresholds.edge_px > 0:
         k = np.ones((2 * thresholds.edge_px + 1,) * 2, np.uint8)
         upper = np.atleast_3d(cv2.dilate(upper, k)).reshape(upper.shape)
@@ -113,6 +146,8 @@ def build(
     return VariationModel(
         mean32,
         std.astype(np.float32),
+        np.asarray(lo, np.float32),
+        np.asarray(hi, np.float32),
         upper,
         lower,
         samples,
@@ -143,4 +178,6 @@ def teach(images: list[np.ndarray], thresholds: ThresholdModel | None = None) ->
         thresholds or ThresholdModel(),
         f"{len(images)}x-{digest}",
         images[0].dtype,
+        stack.min(axis=0),
+        stack.max(axis=0),
     )
