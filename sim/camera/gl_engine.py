@@ -26,6 +26,7 @@ import numpy as np
 
 from sim.camera import plate
 from sim.camera.gl import params as gp
+from sim.camera.gl import split
 from sim.camera.gl.context import GlContext
 from sim.camera.quality import Quality, resolve
 from sim.camera.scene import Material, Scene
@@ -43,6 +44,8 @@ class GlEngine:
     ``march_step_mm``: the shadow march's smallest step is a quarter of it (the numpy
     reference's uniform step is 0.004 mm).
     ``full_path``: force the parallax path on (True) or off (False); None chooses per scene.
+    ``split_defects``: draw the defect strata in a second pass over the pixels near a defect
+    where that pays (sim/camera/gl/split.py; the same image bit for bit); False: one pass.
     Construction does no GL work; the context opens on the first render, ``close()`` frees it.
     """
 
@@ -55,6 +58,7 @@ class GlEngine:
         march_steps: int = 400,
         march_step_mm: float = 0.004,
         full_path: bool | None = None,
+        split_defects: bool = True,
     ) -> None:
         if g not in ("v-cavity", "smith"):
             raise ValueError(f"geometry term must be 'v-cavity' or 'smith', got {g!r}")
@@ -69,10 +73,12 @@ class GlEngine:
         self.march_steps = int(march_steps)
         self.march_step_mm = float(march_step_mm)
         self.full_path = full_path
+        self.split_defects = bool(split_defects)
         self._ctx = GlContext()
-        # per scene: its image size and program variant (pure functions of the scene and this
-        # engine's settings, a few hundred microseconds of numpy per call otherwise)
-        self._info: dict[Scene, tuple[tuple[int, int], tuple[str, ...]]] = {}
+        # per scene: its image size, program variant and defect-pass rectangles (pure functions
+        # of the scene and this engine's settings, a few hundred microseconds of numpy per call
+        # otherwise)
+        self._info: dict[Scene, _Info] = {}
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -121,8 +127,8 @@ class GlEngine:
         out: list[np.ndarray | None] = [None] * len(scenes)
         by_variant: dict[tuple[str, ...], list[int]] = defaultdict(list)
         info = [self._scene_info(s) for s in scenes]
-        sizes = [size for size, _ in info]
-        for i, (_, variant) in enumerate(info):
+        sizes = [size for size, _, _ in info]
+        for i, (_, variant, _) in enumerate(info):
             by_variant[variant].append(i)
         for i, (w, h) in enumerate(sizes):
             if w == 0 or h == 0:
@@ -133,11 +139,24 @@ class GlEngine:
                 for start in range(0, len(members), per_draw):
                     chunk = members[start : start + per_draw]
                     images = self._draw_tiles(
-                        [scenes[i] for i in chunk], [sizes[i] for i in chunk], tile, variant
+                        [scenes[i] for i in chunk],
+                        [sizes[i] for i in chunk],
+                        tile,
+                        variant,
+                        [info[i][2] for i in chunk],
                     )
                     for i, img in zip(chunk, images, strict=True):
                         out[i] = img
         return [img for img in out if img is not None]
+
+    def prepare(self, scenes: Sequence[Scene]) -> None:
+        """Compile the programs ``scenes`` need and let the driver build its code for them, by
+        drawing an 8 x 8 px corner of each (no image is kept): the first render of a program
+        variant otherwise pays 0.1-0.5 s on llvmpipe (benchmarks call this before timing)."""
+        for scene in scenes:
+            size, variant, rects = self._scene_info(scene)
+            if min(size) > 0:
+                self._draw_tiles([scene], [size], size, variant, [rects], limit=8)
 
     def _tiles_per_draw(self, w: int, h: int) -> int:
         across = max(1, self.width_limit // w)
@@ -148,12 +167,18 @@ class GlEngine:
         across = max(1, min(n, self.width_limit // w))
         return across, math.ceil(n / across)
 
-    def _scene_info(self, scene: Scene) -> tuple[tuple[int, int], tuple[str, ...]]:
+    def _scene_info(self, scene: Scene) -> _Info:
         got = self._info.get(scene)
         if got is None:
             if len(self._info) >= _INFO_CACHE:
                 self._info.clear()
-            got = self._info[scene] = (plate.image_size(scene), self._variant(scene))
+            size, variant = plate.image_size(scene), self._variant(scene)
+            rects = None
+            if self.split_defects and self.quality.defect_pitch_mm > 0:
+                rects = split.defect_rects(scene, size)
+            if rects is not None:
+                variant = (*variant, _SPLIT)
+            got = self._info[scene] = (size, variant, rects)
         return got
 
     def _variant(self, scene: Scene) -> tuple[str, ...]:
@@ -168,6 +193,8 @@ class GlEngine:
             pitch = self.quality.defect_pitch_mm
             if 0 < pitch * 1.02 <= 0.98 * scene.lighting.rog_mm:
                 v = ("BOX_SAT", "STRATA_DIRECT")
+        if self.quality.defect_pitch_mm > 0 and scene.defects.kind == "none":
+            v = (*v, "NO_DEFECTS")  # the defect term is 0: not compiled (split.py says why)
         return (*v, "FULL_PATH") if full and plate.has_relief(scene.defects) else v
 
     def _draw_tiles(
@@ -176,7 +203,11 @@ class GlEngine:
         sizes: list[tuple[int, int]],
         tile: tuple[int, int],
         variant: tuple[str, ...],
+        rects: list[np.ndarray | None],
+        limit: int | None = None,
     ) -> list[np.ndarray]:
+        """The draw(s) of one group of tiles; ``limit``: shade only a limit x limit px corner of
+        the framebuffer (:meth:`prepare`)."""
         w, h = tile
         self._ctx.open()
         packed = gp.pack(scenes)
@@ -186,17 +217,25 @@ class GlEngine:
         self._ctx.upload("u_sat", packed.sat, key=packed.layers)
         self._ctx.upload("u_positions", packed.positions)
         across, down = self._layout(len(scenes), w, h)
-        program = self._ctx.program({**self._defines(), **dict.fromkeys(variant, 1)})
-        fb = self._ctx.draw(
-            program,
-            across * w,
-            down * h,
-            {"u_tile": (w, h), "u_tiles_x": across, "u_ntiles": len(scenes)},
-        )
+        defines = {**self._defines(), **dict.fromkeys((v for v in variant if v != _SPLIT), 1)}
+        ints = {"u_tile": (w, h), "u_tiles_x": across, "u_ntiles": len(scenes)}
+        fb_size = (across * w, down * h)
+        if limit is not None:
+            fb_size = (min(fb_size[0], limit), min(fb_size[1], limit))
+        if _SPLIT not in variant:
+            fb = self._ctx.draw(self._ctx.program(defines), *fb_size, ints)
+        else:
+            # the flat sub-samples everywhere, then the defect term where a defect is near
+            flat = self._ctx.program({**defines, "PASS_FLAT": 1})
+            near = self._ctx.program({**defines, "PASS_DEFECTS": 1}, vertex="camera_quads.vert")
+            origins = [(t % across * w, t // across * h) for t in range(len(scenes))]
+            pts = split.points([r for r in rects if r is not None], origins, (across * w, down * h))
+            fb = self._ctx.draw(flat, *fb_size, ints, overlay=(near, pts))
         images = []
         for t, (iw, ih) in enumerate(sizes):
             ty, tx = divmod(t, across)
-            images.append(_finite(fb[ty * h : ty * h + ih, tx * w : tx * w + iw, :3]))
+            img = fb[ty * h : ty * h + ih, tx * w : tx * w + iw, :3]
+            images.append(_finite(split.clamp_like_shader(img) if _SPLIT in variant else img))
         return images
 
     # ------------------------------------------------------------------ BRDF probe (tests)
@@ -228,6 +267,10 @@ class GlEngine:
 
 # Scenes whose size and variant an engine remembers (then it forgets them all and starts again).
 _INFO_CACHE = 4096
+# A scene's image size, program variant and defect-pass rectangles (None: one pass).
+_Info = tuple[tuple[int, int], tuple[str, ...], np.ndarray | None]
+# Variant marker (not a shader define): drawn in two passes, PASS_FLAT then PASS_DEFECTS.
+_SPLIT = "split"
 
 # Images whose tiles may share a draw: padded to the largest, a tile wastes at most this share
 # of its pixels; images up to SMALL_PX pixels always share (there per-draw overhead dominates).

@@ -14,6 +14,7 @@ The trick touches private attributes, so pyrender is pinned exactly (pyproject) 
 
 from __future__ import annotations
 
+import ctypes
 import os
 import re
 from pathlib import Path
@@ -138,6 +139,8 @@ class GlContext:
         self._offscreen: Any = None
         self._cache: Any = None
         self._vao: Any = None
+        self._quad_vao: Any = None  # the defect pass's rectangles (draw(overlay=...))
+        self._quad_vbo: Any = None
         self._fbo: Any = None
         self._colour: Any = None
         self._fbo_size = (0, 0)
@@ -166,10 +169,12 @@ class GlContext:
         if not hasattr(renderer, "_program_cache"):
             raise RuntimeError("pyrender's renderer has no _program_cache: the shader trick broke")
         renderer._program_cache.clear()
-        self._cache = make_program_cache()
+        self._cache = make_program_cache(SHADER_DIR)
         renderer._program_cache = self._cache
         self._offscreen._platform.make_current()
         self._vao = gl.glGenVertexArrays(1)
+        self._quad_vao = gl.glGenVertexArrays(1)
+        self._quad_vbo = gl.glGenBuffers(1)
         for name in _UNITS:
             self._textures[name] = gl.glGenTextures(1)
 
@@ -191,16 +196,18 @@ class GlContext:
             self._offscreen._platform = None
         self._offscreen = None
         self._cache = None
-        self._fbo = self._colour = self._vao = None
+        self._fbo = self._colour = self._vao = self._quad_vao = self._quad_vbo = None
         self._fbo_size = (0, 0)
         self._textures = {}
         self._keys = {}
         self._locations = {}
 
-    def program(self, defines: dict[str, Any]) -> Any:
-        """Our program for these compile-time constants, compiled once per context."""
+    def program(self, defines: dict[str, Any], vertex: str = "camera.vert") -> Any:
+        """Our program for these compile-time constants, compiled once per context:
+        camera.frag behind the full-screen triangle (``camera.vert``) or behind rectangles
+        (``camera_quads.vert``, the defect pass)."""
         self._make_current()
-        prog = self._cache.get_program("camera.vert", "camera.frag", defines=defines)
+        prog = self._cache.get_program(vertex, "camera.frag", defines=defines)
         if not prog._in_context():
             prog._add_to_context()
         return prog
@@ -264,15 +271,7 @@ class GlContext:
             raise RuntimeError(f"float framebuffer incomplete (status 0x{int(status):x})")
         self._fbo_size = (width, height)
 
-    def draw(self, program: Any, width: int, height: int, ints: dict[str, Any]) -> np.ndarray:
-        """Shade a width x height framebuffer with ``program``; return it as float32 (H, W, 4),
-        row 0 the framebuffer's bottom row (the shader's gl_FragCoord.y = 0)."""
-        self._make_current()
-        self._ensure_fbo(width, height)
-        gl.glViewport(0, 0, width, height)
-        gl.glDisable(gl.GL_DEPTH_TEST)
-        gl.glDisable(gl.GL_BLEND)
-        gl.glDisable(gl.GL_MULTISAMPLE)
+    def _use(self, program: Any, ints: dict[str, Any]) -> None:
         pid = program._program_id
         gl.glUseProgram(pid)
         for name in _UNITS:
@@ -285,8 +284,47 @@ class GlContext:
                 gl.glUniform2i(loc, *value)
             else:
                 gl.glUniform1i(loc, int(value))
+
+    def draw(
+        self,
+        program: Any,
+        width: int,
+        height: int,
+        ints: dict[str, Any],
+        overlay: tuple[Any, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """Shade a width x height framebuffer with ``program``; return it as float32 (H, W, 4),
+        row 0 the framebuffer's bottom row (the shader's gl_FragCoord.y = 0).
+
+        ``overlay``: a second program and its points ((N, 2) float32 framebuffer pixel
+        coordinates, sprites of the size its vertex shader sets), drawn after the first over
+        the same framebuffer and added to it by blending (ONE, ONE: float32 addition); the
+        sprites must cover no pixel twice."""
+        self._make_current()
+        self._ensure_fbo(width, height)
+        gl.glViewport(0, 0, width, height)
+        gl.glDisable(gl.GL_DEPTH_TEST)
+        gl.glDisable(gl.GL_BLEND)
+        gl.glDisable(gl.GL_MULTISAMPLE)
+        self._use(program, ints)
         gl.glBindVertexArray(self._vao)
         gl.glDrawArrays(gl.GL_TRIANGLES, 0, 3)
+        if overlay is not None and len(overlay[1]):
+            second, verts = overlay
+            self._use(second, {**ints, "u_fb": (width, height)})
+            verts = np.ascontiguousarray(verts, dtype=np.float32)
+            gl.glBindVertexArray(self._quad_vao)
+            gl.glBindBuffer(gl.GL_ARRAY_BUFFER, self._quad_vbo)
+            gl.glBufferData(gl.GL_ARRAY_BUFFER, verts.nbytes, verts, gl.GL_STREAM_DRAW)
+            gl.glEnableVertexAttribArray(0)
+            gl.glVertexAttribPointer(0, 2, gl.GL_FLOAT, gl.GL_FALSE, 0, ctypes.c_void_p(0))
+            gl.glEnable(gl.GL_BLEND)
+            gl.glBlendEquation(gl.GL_FUNC_ADD)
+            gl.glBlendFunc(gl.GL_ONE, gl.GL_ONE)
+            gl.glEnable(gl.GL_PROGRAM_POINT_SIZE)
+            gl.glDrawArrays(gl.GL_POINTS, 0, len(verts))
+            gl.glDisable(gl.GL_BLEND)
+            gl.glBindBuffer(gl.GL_ARRAY_BUFFER, 0)
         gl.glBindVertexArray(0)
         out = np.empty((height, width, 4), dtype=np.float32)
         gl.glPixelStorei(gl.GL_PACK_ALIGNMENT, 4)
@@ -308,7 +346,8 @@ class GlContext:
             gl.glDeleteFramebuffers(1, [self._fbo])
             gl.glDeleteTextures([self._colour])
         gl.glDeleteTextures(list(self._textures.values()))
-        gl.glDeleteVertexArrays(1, [self._vao])
+        gl.glDeleteVertexArrays(2, [self._vao, self._quad_vao])
+        gl.glDeleteBuffers(1, [self._quad_vbo])
         GlContext._live -= 1
         if GlContext._live == 0:
             self._offscreen.delete()  # pyrender clears its program cache (ours), terminates EGL
@@ -329,7 +368,7 @@ class GlContext:
             self._offscreen._platform = None
         self._offscreen = None
         self._cache = None
-        self._fbo = self._colour = self._vao = None
+        self._fbo = self._colour = self._vao = self._quad_vao = self._quad_vbo = None
         self._fbo_size = (0, 0)
         self._textures = {}
         self._keys = {}

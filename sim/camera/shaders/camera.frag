@@ -11,6 +11,11 @@
 // LOBE_N (screen lobe samples), MARCH_STEPS and MARCH_STEP_MM (height-field marches),
 // PREFILTER_ON, G_SMITH, EMITTER_SCREEN and FULL_PATH (program variants per scene),
 // BRDF_PROBE (test mode: shade given (N, L, V) per pixel instead of a scene).
+// Defect passes (sim/camera/gl/split.py): NO_DEFECTS (a golden plate: the defect term is 0, so
+// it is not compiled; llvmpipe runs code behind a false branch or a zero-trip loop anyway),
+// PASS_FLAT (the sub-samples only) and PASS_DEFECTS (the defect term only, drawn over the
+// pixels near a defect and added by blending). The two passes write raw sums; the engine
+// applies the final clamp below to their sum on read-back, so the image equals one pass's.
 
 #include "brdf.glsl"
 #include "defects.glsl"
@@ -258,6 +263,9 @@ void main()
 #else
     Defect plain = df;
 #endif
+#ifdef PASS_DEFECTS
+    c = defect_term(px, t, cam, lt, mt, df, plain, pt, plate);
+#else
     for (int b = 0; b < SS_N; ++b) {
         for (int a = 0; a < SS_N; ++a) {
             vec2 uv = vec2(px) + (vec2(float(a), float(b)) + 0.5) / float(SS_N);
@@ -272,11 +280,24 @@ void main()
     }
     c /= float(SS_N * SS_N);
 #ifdef DEFECT_PITCH_MM
+#ifndef NO_DEFECTS
+#ifndef PASS_FLAT
     c += defect_term(px, t, cam, lt, mt, df, plain, pt, plate);
 #endif
 #endif
+#endif
+#endif
+#endif
+#ifdef PASS_FLAT
+    frag = vec4(c, 1.0);  // raw: the defect pass adds to it, the engine clamps the sum
+#else
+#ifdef PASS_DEFECTS
+    frag = vec4(c, 1.0);
+#else
     // no NaN or Inf may reach an image: NaN fails every comparison and becomes 0
     c = vec3(c.x >= 0.0 ? min(c.x, F32_BIG) : 0.0, c.y >= 0.0 ? min(c.y, F32_BIG) : 0.0,
              c.z >= 0.0 ? min(c.z, F32_BIG) : 0.0);
     frag = vec4(c, 1.0);
+#endif
+#endif
 }
