@@ -93,3 +93,23 @@ def test_part_mask_excludes_pixels_with_a_sliver_of_background() -> None:
     p, hit = plate.intersect_plane(rays.origin_mm, rays.directions)
     centres_on = (hit & plate.on_plate(scene, p[..., 0], p[..., 1])).all(axis=-1)
     assert (mask <= centres_on).all() and (centres_on & ~mask).any()
+
+
+def test_speedups_name_the_configuration_they_chose() -> None:
+    rows = [
+        {"scene": "projector-a", "engine": "gl", "preset": "fine", "time_s": 0.02, "rel_rmse": 0.001},
+        {"scene": "projector-a", "engine": "gl", "preset": "s1-d05", "time_s": 0.01, "rel_rmse": 0.005},
+        {"scene": "projector-a", "engine": "gl", "preset": "draft", "time_s": 0.005, "rel_rmse": 0.02},
+        {"scene": "projector-a", "engine": "mitsuba", "preset": "spp4", "time_s": 1.0, "rel_rmse": 0.01},
+    ]  # fmt: skip
+    assert tradeoff.speedups(rows, "gl")[0]["gl_config"] == "s1-d05"
+
+
+def test_explicit_configurations_are_measured_where_they_say() -> None:
+    scenes = bench.bench_scenes(False)
+    cfgs = {c.preset: c for c in bench.configs(False)[0] if c.engine == "gl"}
+    assert {"s1-d05", "s1-d01", "s1-l512", "s3-l256"} <= set(cfgs)
+    assert [n for n, s in scenes.items() if cfgs["s3-l256"].measures(s)] == [
+        n for n in scenes if n.startswith("screen") and n.endswith("-1px")
+    ]
+    assert all(cfgs["draft"].measures(s) for s in scenes.values())

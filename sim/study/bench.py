@@ -53,6 +53,18 @@ from sim.study import metric, tradeoff
 TARGET = 0.01
 CONVERGED_FAST = Quality("ss8", 8, True, 64, defect_pitch_mm=0.0125)
 GLINTS = Quality("std-d005", 2, True, 64, defect_pitch_mm=0.005)
+# Between the presets, aimed at where their error sits (docs/tradeoff/README.md, run 4):
+# projector at 15 px/mm: the flat plate is smooth under an exactly prefiltered pattern, one
+# sub-sample per pixel suffices; the error is the defect strata (2.5 % at draft's 0.1 mm pitch,
+# which is 1 stratum per pixel there), so draft's sub-samples with finer pitches.
+FLAT1_D05 = Quality("s1-d05", 1, True, 16, defect_pitch_mm=0.05)
+FLAT1_D01 = Quality("s1-d01", 1, True, 16, defect_pitch_mm=0.01)
+# screen: standard's 1.4-1.8 % on dielectric scenes is the lobe's Monte Carlo noise (2 x 2 x 64
+# samples per pixel), so more lobe samples per sub-sample and fewer sub-samples; metal's floor
+# at 1 px/mm needs the sub-samples too (spatial), hence 3 x 3 x 256 (1 px/mm only: at 15 px/mm
+# it would cost half of fine).
+LOBE512 = Quality("s1-l512", 1, True, 512, defect_pitch_mm=0.05)
+SS3_LOBE256 = Quality("s3-l256", 3, True, 256, defect_pitch_mm=0.05)
 GEOMETRIES = {"bright": (30.0, 30.0), "off": (30.0, 60.0)}  # (view_deg, light_deg)
 
 
@@ -90,6 +102,12 @@ class Config:
     preset: str
     kwargs: dict[str, Any] = field(default_factory=dict)
     emitters: tuple[str, ...] = ("projector", "screen")
+    scales: tuple[float, ...] | None = None  # px/mm it is measured at (None: every scale)
+
+    def measures(self, scene: Scene) -> bool:
+        return scene.emitter in self.emitters and (
+            self.scales is None or scene.px_per_mm in self.scales
+        )
 
 
 def configs(quick: bool) -> tuple[list[Config], list[Config]]:
@@ -105,6 +123,10 @@ def configs(quick: bool) -> tuple[list[Config], list[Config]]:
     # The standard preset with its defects at 0.005 mm: off-specular, the crater walls' glints
     # at 15 px/mm are narrower than the presets' pitches (an explicit Quality, not a preset).
     fast.append(Config("gl", "std-d005", {"quality": GLINTS, **gl}, ("projector",)))
+    for q in (FLAT1_D05, FLAT1_D01):
+        fast.append(Config("gl", q.name, {"quality": q, **gl}, ("projector",)))
+    fast.append(Config("gl", LOBE512.name, {"quality": LOBE512, **gl}, ("screen",)))
+    fast.append(Config("gl", SS3_LOBE256.name, {"quality": SS3_LOBE256, **gl}, ("screen",), (1.0,)))
     # numpy only where it is cheap (its screen model costs seconds per image even at draft).
     numpy_ = [Config("numpy", "draft", {"quality": "draft", **np_})]
     numpy_ += [
@@ -177,9 +199,14 @@ def _mitsuba_render_only(
     return _timed(run, budget_s)
 
 
-def _warm_up(engine: Any, scene: Scene) -> None:
-    """Compile shaders / JIT kernels on a 1 px/mm copy of the scene, outside any timing."""
+def _warm_up(engine: Any, scene: Scene, scenes: Sequence[Scene] = ()) -> None:
+    """Compile shaders / JIT kernels on a 1 px/mm copy of the scene, outside any timing; the GL
+    engine also compiles every program variant ``scenes`` need (GlEngine.prepare), so that a
+    render timed once (over 1 s) does not carry a compile."""
     engine.render(scene.with_(px_per_mm=1.0))
+    prepare = getattr(engine, "prepare", None)
+    if callable(prepare):
+        prepare(list(scenes))
 
 
 Measured = tuple[str, str, float, float, float, np.ndarray]
@@ -201,10 +228,11 @@ def measure(
         engine = _build(cfg.engine, cfg.kwargs)
         warmed: set[str] = set()
         for name, scene in scenes.items():
-            if scene.emitter not in cfg.emitters:
+            if not cfg.measures(scene):
                 continue
             if timed and scene.emitter not in warmed:
-                _warm_up(engine, scene)
+                mine = [s for s in scenes.values() if s.emitter == scene.emitter]
+                _warm_up(engine, scene, [s for s in mine if cfg.measures(s)])
                 warmed.add(scene.emitter)
             t0, c0 = time.perf_counter(), time.process_time()
             image = engine.render(scene)
@@ -364,6 +392,7 @@ def run_tradeoff(
     sp_cpu = {r["scene"]: r for r in tradeoff.speedups(rows, "gl", "mitsuba", TARGET, "cpu_s")}
     for r in sp:
         c = sp_cpu.get(r["scene"], {})
+        r["gl_cpu_config"] = c.get("gl_config", "")
         r["gl_cpu_s"] = c.get("gl_s", math.nan)
         r["mitsuba_cpu_s"] = c.get("mitsuba_s", math.nan)
         r["speedup_cpu"] = c.get("speedup", math.nan)

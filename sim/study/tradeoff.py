@@ -94,18 +94,25 @@ def speedups(
     """Per scene: time (``time_key``: wall ``time_s`` or ``cpu_s``) of ``fast`` and ``slow`` to
     reach ``target`` and their ratio."""
     pts: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
+    # which configuration of the fast engine gave each (time, error) point
+    names: dict[tuple[str, float, float], str] = {}
     for r in rows:
-        pts[(r["scene"], r["engine"])].append((float(r[time_key]), float(r["rel_rmse"])))
+        point = (float(r[time_key]), float(r["rel_rmse"]))
+        pts[(r["scene"], r["engine"])].append(point)
+        if r["engine"] == fast:
+            names.setdefault((r["scene"], *point), str(r.get("preset", "")))
     out = []
     for scene in sorted({s for s, _ in pts}):
         if (scene, fast) not in pts or (scene, slow) not in pts:
             continue
         tf = time_at(pts[(scene, fast)], target, interpolate=False)
         ts = time_at(pts[(scene, slow)], target, interpolate=True)
+        chosen = [names[(scene, t, e)] for t, e in pts[(scene, fast)] if t == tf and e <= target]
         out.append(
             {
                 "scene": scene,
                 "emitter": "screen" if "screen" in scene else "projector",
+                f"{fast}_config": chosen[0] if chosen else "",
                 f"{fast}_s": tf,
                 f"{slow}_s": ts,
                 "speedup": ts / tf if math.isfinite(tf) and tf > 0 else 0.0,

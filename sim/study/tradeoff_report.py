@@ -104,14 +104,17 @@ def markdown(
         out += [
             "## Speed-up of gl over Mitsuba at 1 % rel RMSE",
             "",
-            "gl: its cheapest preset at or below 1 %; Mitsuba: log-log interpolation between "
-            "the sample counts bracketing 1 % (extrapolated as 1/sqrt(spp) if none reaches it).",
+            "gl: its cheapest configuration (preset or explicit Quality) at or below 1 %; "
+            "Mitsuba: log-log interpolation between the sample counts bracketing 1 % "
+            "(extrapolated as 1/sqrt(spp) if none reaches it). In CPU time the cheapest "
+            "configuration may differ (speedup.csv: gl_cpu_config).",
             "",
             _table(
-                ["scene", "gl ms", "mitsuba ms", "speed-up", "same in CPU time"],
+                ["scene", "gl config", "gl ms", "mitsuba ms", "speed-up", "same in CPU time"],
                 [
                     [
                         str(r["scene"]),
+                        str(r.get("gl_config", "")),
                         _ms(float(r["gl_s"])),
                         _ms(float(r["mitsuba_s"])),
                         f"{float(r['speedup']):.1f}x",
