@@ -234,8 +234,9 @@ async def _teach(
         camera.new_placement(None if design is None else tuple(float(v) for v in design[i]))
         record = await engine.run(plan, None, PartInfo(serial=-(i + 1), recipe_id=recipe.id))
         for rec in record.captures:
-            if rec.frame is None:
-                raise RuntimeError(f"teach: capture {rec.index} failed: {rec.error}")
+            if rec.frame is None:  # the cycle stopped before this capture: say why
+                why = rec.error or record.outcome.reason
+                raise RuntimeError(f"teach part {i + 1}: capture {rec.index} failed: {why}")
             images[rec.index].append(rec.frame.image)
         if not progress:  # no terminal for a bar: one line per taught part instead
             print(f"teach {i + 1}/{opts.teach}", flush=True)

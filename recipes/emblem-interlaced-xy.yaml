@@ -12,14 +12,46 @@ captures:
   pitch_deg: 0.0
   standoff_mm: 300.0
   roi: {x_px: 504, y_px: 352, width_px: 1448, height_px: 1320}
-- yaw_deg: 0.0
-  pitch_deg: 10.0
+- yaw_deg: 10.0
+  pitch_deg: -10.0
   standoff_mm: 300.0
-  roi: {x_px: 784, y_px: 304, width_px: 1136, height_px: 1440}
+  roi: {x_px: 496, y_px: 352, width_px: 1424, height_px: 1320}
+- yaw_deg: 40.0
+  pitch_deg: -30.0
+  standoff_mm: 300.0
+  roi: {x_px: 776, y_px: 528, width_px: 952, height_px: 1088}
+- yaw_deg: 0.0
+  pitch_deg: -40.0
+  standoff_mm: 300.0
+  roi: {x_px: 608, y_px: 616, width_px: 1136, height_px: 728}
+- yaw_deg: 0.0
+  pitch_deg: -20.0
+  standoff_mm: 300.0
+  roi: {x_px: 544, y_px: 304, width_px: 1032, height_px: 1440}
+- yaw_deg: -40.0
+  pitch_deg: -20.0
+  standoff_mm: 300.0
+  roi: {x_px: 816, y_px: 416, width_px: 744, height_px: 1120}
+- yaw_deg: -40.0
+  pitch_deg: -70.0
+  standoff_mm: 300.0
+  roi: {x_px: 976, y_px: 624, width_px: 568, height_px: 624}
+- yaw_deg: -70.0
+  pitch_deg: -40.0
+  standoff_mm: 300.0
+  roi: {x_px: 736, y_px: 744, width_px: 712, height_px: 512}
+- yaw_deg: 40.0
+  pitch_deg: 20.0
+  standoff_mm: 300.0
+  roi: {x_px: 760, y_px: 528, width_px: 1008, height_px: 1088}
 - yaw_deg: -30.0
   pitch_deg: 10.0
   standoff_mm: 300.0
   roi: {x_px: 704, y_px: 352, width_px: 1112, height_px: 1256}
+- yaw_deg: 0.0
+  pitch_deg: 10.0
+  standoff_mm: 300.0
+  roi: {x_px: 784, y_px: 304, width_px: 1136, height_px: 1440}
 - yaw_deg: -70.0
   pitch_deg: 50.0
   standoff_mm: 300.0
@@ -28,38 +60,6 @@ captures:
   pitch_deg: 50.0
   standoff_mm: 300.0
   roi: {x_px: 1120, y_px: 616, width_px: 624, height_px: 616}
-- yaw_deg: 40.0
-  pitch_deg: 20.0
-  standoff_mm: 300.0
-  roi: {x_px: 760, y_px: 528, width_px: 1008, height_px: 1088}
-- yaw_deg: 0.0
-  pitch_deg: -40.0
-  standoff_mm: 300.0
-  roi: {x_px: 608, y_px: 616, width_px: 1136, height_px: 728}
-- yaw_deg: -70.0
-  pitch_deg: -40.0
-  standoff_mm: 300.0
-  roi: {x_px: 736, y_px: 744, width_px: 712, height_px: 512}
-- yaw_deg: -40.0
-  pitch_deg: -70.0
-  standoff_mm: 300.0
-  roi: {x_px: 976, y_px: 624, width_px: 568, height_px: 624}
-- yaw_deg: -40.0
-  pitch_deg: -20.0
-  standoff_mm: 300.0
-  roi: {x_px: 816, y_px: 416, width_px: 744, height_px: 1120}
-- yaw_deg: 0.0
-  pitch_deg: -20.0
-  standoff_mm: 300.0
-  roi: {x_px: 544, y_px: 304, width_px: 1032, height_px: 1440}
-- yaw_deg: 40.0
-  pitch_deg: -30.0
-  standoff_mm: 300.0
-  roi: {x_px: 776, y_px: 528, width_px: 952, height_px: 1088}
-- yaw_deg: 10.0
-  pitch_deg: -10.0
-  standoff_mm: 300.0
-  roi: {x_px: 496, y_px: 352, width_px: 1424, height_px: 1320}
 - yaw_deg: -10.0
   pitch_deg: 0.0
   standoff_mm: 300.0
@@ -95,5 +95,5 @@ plan:
   inspectable_mm2: 5358.36
   optimum_captures: 14
   greedy_captures: 14
-  tour_s: 38.021
+  tour_s: 40.765
   travel_model: robot twin moveJ
