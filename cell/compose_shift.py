@@ -218,9 +218,20 @@ def screen_pattern_source(control: str, cache_dir: Path) -> Any:
     return source
 
 
+def retract_for(layout: Any) -> tuple[Pose, Any]:
+    """The robot twin's home: where the arm waits while the line exchanges the part, and where
+    every cycle starts (joints_for_fn chooses the first configuration from it)."""
+    from sim.robot import kinematics as kin
+    from sim.robot.controller import HOME_Q
+
+    return kin.fk_pose(HOME_Q, layout.tcp_offset), tuple(float(v) for v in HOME_Q)
+
+
 def joints_for_fn(layout: Any) -> Any:
     """Arm configurations for a plan's capture poses: per pose the collision-free IK solution
-    nearest the previous one (from home), as the robot twin's reachability map chooses them."""
+    nearest the previous one (from home), as the robot twin's reachability map chooses them,
+    among those whose straight joint path from the previous one (moveJ's path) is free too.
+    Where none is, the nearest: the robot then stops on the way and the part is INCOMPLETE."""
     from sim.robot import kinematics as kin
     from sim.robot.collision import CollisionChecker
     from sim.robot.controller import HOME_Q
@@ -240,7 +251,11 @@ def joints_for_fn(layout: Any) -> Any:
                 out.append(None)
                 continue
             arr = np.asarray(free)
-            best = arr[int(np.argmin(np.max(np.abs(arr - previous), axis=1)))]
+            ranked = arr[np.argsort(np.max(np.abs(arr - previous), axis=1), kind="stable")]
+            best = next(
+                (q for q in ranked if checker.first_collision(np.stack([previous, q])) is None),
+                ranked[0],
+            )
             out.append(tuple(float(v) for v in best))
             previous = best
         return out

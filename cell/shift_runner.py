@@ -28,6 +28,7 @@ from cell.compose_shift import (
     covered_faces,
     joints_for_fn,
     locator,
+    retract_for,
     rig_for,
     screen_pattern_source,
     seed_manifest,
@@ -132,6 +133,7 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
             locate=locator(recipe, world.golden.mesh, intrinsics, layout),
         )
         pose_for, joints_for = tcp_pose_fn(layout), joints_for_fn(layout)
+        retract = retract_for(layout)
         golden_dir = out / "golden"
         await _teach(
             engine,
@@ -141,6 +143,7 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
             opts,
             pose_for,
             joints_for,
+            retract,
             projector_px_per_mm,
             golden_dir,
             progress,
@@ -158,6 +161,7 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
             joints_for=joints_for,
             golden_dir=golden_dir,
             save_images=opts.save_images,
+            retract=retract,
         )
         refused = inspector.problems()
         if refused:
@@ -216,13 +220,14 @@ async def _teach(
     opts: ShiftOptions,
     pose_for: Any,
     joints_for: Any,
+    retract: Any,
     projector_px_per_mm: float,
     golden_dir: Path,
     progress: bool,
 ) -> None:
     """Golden teach: ``opts.teach`` good parts, each placed anew (jitter) and imaged with
     noise, through the same engine and devices as the shift."""
-    plan = compile_plan(recipe, pose_for, projector_px_per_mm, joints_for)
+    plan = compile_plan(recipe, pose_for, projector_px_per_mm, joints_for, retract)
     images: list[list[Any]] = [[] for _ in recipe.captures]
     design = None
     if opts.teach_design == "tolerance":

@@ -14,7 +14,7 @@ from cell.hal import CameraSettings, DeviceTimeout, DisplayState, Frame, RobotSa
 from cell.inspection import PartInfo
 from cell.recipe import golden as golden_mod
 from cell.recipe.engine import RecipeEngine
-from cell.recipe.plan import Limits, compile_plan, dry_run
+from cell.recipe.plan import RETRACT, Limits, compile_plan, dry_run
 from cell.recipe.schema import load_recipe
 from cell.status import Verdict
 
@@ -196,3 +196,20 @@ def test_dry_run_reports_every_problem(tmp_path):
     assert dry_run(plan, Limits(2048, 2048), reach=lambda p: None, golden=gold) == []
     again = golden_mod.load(rec)
     assert again is not None and again.version == gold.version
+
+
+async def test_retract_follows_the_last_capture_and_the_report_waits_for_it(setup):
+    """With a retract the cycle ends where the next one starts (the planner's tour: home,
+    captures, home); the move overlaps the compares and the verdict waits for it."""
+    rec, base, gold, _ = setup
+    home = (0.1, 0.2, 0.3, 0.0, 0.0, 0.0)
+    plan = compile_plan(rec, pose_for, 40, retract=(home, None))  # type: ignore[arg-type]
+    kinds = [type(s).__name__ for s in plan.steps]
+    assert kinds[-2:] == ["Move", "Report"] and plan.steps[-2].capture == RETRACT
+    assert kinds.count("Move") == len(rec.captures) + 1
+    record, log = await run(plan, gold, [base.astype(np.uint8)])
+    assert record.outcome.verdict is Verdict.OK, record.outcome.reason
+    assert log[-1] == "move end" and log.count("move start") == len(rec.captures) + 1
+    problems = dry_run(plan, Limits(2048, 2048), reach=lambda p: "x" if p == home else None,
+                       golden=gold)  # fmt: skip
+    assert problems == ["retract: pose not reachable: x"]

@@ -149,6 +149,11 @@ class RecipeEngine:
                         except ValueError as exc:  # shape/dtype mismatch with the golden data
                             records[i].error = f"compare failed: {exc}"
                     timings["compare_wait_s"] = time.perf_counter() - tw
+                    # The retract (if any) ran beside the compares; what is left of it is motion.
+                    tm = time.perf_counter()
+                    await self._await_all(pending)
+                    pending = []
+                    timings["motion_s"] += time.perf_counter() - tm
                 else:
                     assert_never(step)
         except DeviceError as exc:

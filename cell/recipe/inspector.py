@@ -17,7 +17,16 @@ from typing import Any
 from cell.inspection import Outcome, PartInfo, RecipeBook
 from cell.recipe import golden as golden_mod
 from cell.recipe.engine import CycleRecord, RecipeEngine, overlays
-from cell.recipe.plan import JointsFor, Limits, Plan, PoseFor, Reach, compile_plan, dry_run
+from cell.recipe.plan import (
+    JointsFor,
+    Limits,
+    Plan,
+    PoseFor,
+    Reach,
+    Retract,
+    compile_plan,
+    dry_run,
+)
 from cell.results.store import ResultStore
 from cell.status import Verdict
 
@@ -46,6 +55,7 @@ class RecipeInspector:
         save_images: bool = True,
         joints_for: JointsFor | None = None,
         golden_dir: Path | None = None,
+        retract: Retract | None = None,
     ) -> None:
         self.engine = engine
         self.recipes = recipes
@@ -56,7 +66,7 @@ class RecipeInspector:
         for rid in recipes.ids():
             recipe = recipes.get(rid)
             assert recipe is not None
-            plan = compile_plan(recipe, pose_for, projector_px_per_mm, joints_for)
+            plan = compile_plan(recipe, pose_for, projector_px_per_mm, joints_for, retract)
             golden = golden_mod.load(recipe, golden_dir)
             problems = dry_run(plan, limits, reach, golden)
             if problems:

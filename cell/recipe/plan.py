@@ -1,6 +1,7 @@
 """A recipe compiled to a plan: a flat tuple of small frozen steps from a closed set.
 
-Steps: :class:`Move` (robot to a capture pose), :class:`ShowPattern`, :class:`Configure`
+Steps: :class:`Move` (robot to a capture pose, or with ``capture == RETRACT`` after the last
+capture to where the part is exchanged and the next cycle starts), :class:`ShowPattern`, :class:`Configure`
 (camera settings), :class:`Settle`, :class:`Capture`, :class:`Compare`, :class:`Report` (the
 verdict handed to the controller, which signals the PLC in its handshake). A plan can be
 checked with no device (:func:`dry_run`): reachability of every pose, sensor region inside the
@@ -15,6 +16,8 @@ from dataclasses import dataclass
 from cell.hal import CameraSettings, Joints, PatternSpec, Pose, Roi
 from cell.recipe.golden import GoldenSet
 from cell.recipe.schema import Recipe
+
+RETRACT = -1  # Move.capture of the move after the last capture
 
 
 @dataclass(frozen=True)
@@ -96,12 +99,18 @@ Reach = Callable[[Pose], str | None]
 JointsFor = Callable[[list[Pose]], list[Joints | None]]
 """The arm configuration for each capture pose in order (None where none is known)."""
 
+Retract = tuple[Pose, Joints]
+"""Where the arm goes after the last capture: the pose (and configuration) the part exchange
+needs clear and the next cycle starts from. The planner's tour (home, captures, home) assumes
+it; without it the next cycle's first move starts at the last capture, a move nobody checked."""
+
 
 def compile_plan(
     recipe: Recipe,
     pose_for: PoseFor,
     projector_px_per_mm: float,
     joints_for: JointsFor | None = None,
+    retract: Retract | None = None,
 ) -> Plan:
     spec = PatternSpec(
         kind=recipe.pattern.kind,
@@ -127,6 +136,8 @@ def compile_plan(
             Capture(i),
             Compare(i),
         ]
+    if retract is not None:  # overlaps the last compares; the Report waits for both
+        steps.append(Move(RETRACT, retract[0], retract[1]))
     steps.append(Report())
     return Plan(recipe, tuple(steps), tuple(poses))
 
@@ -138,7 +149,8 @@ def dry_run(plan: Plan, limits: Limits, reach: Reach | None, golden: GoldenSet |
         if isinstance(step, Move) and reach is not None:
             why = reach(step.pose)
             if why:
-                problems.append(f"capture {step.capture}: pose not reachable: {why}")
+                where = "retract" if step.capture == RETRACT else f"capture {step.capture}"
+                problems.append(f"{where}: pose not reachable: {why}")
         elif isinstance(step, Configure):
             s = step.settings
             if not (limits.exposure_min_us <= s.exposure_us <= limits.exposure_max_us):
