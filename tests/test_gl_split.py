@@ -29,6 +29,19 @@ SCENES = [
 CHEAP = {"g": "smith", "full_path": False}
 
 
+def _same(a: np.ndarray, b: np.ndarray, exact: bool) -> bool:
+    return np.array_equal(a, b) if exact else np.allclose(a, b, rtol=1e-6, atol=0.0)
+
+
+def _on_llvmpipe(eng: GlEngine) -> bool:
+    """Bit for bit on Mesa llvmpipe (this machine), which adds as written; a GPU's compiler may
+    fuse the one-pass shader's last multiply and add (1 ulp), so there 1e-6 relative."""
+    from sim.camera.gl import context as gl_context
+
+    eng.context._make_current()
+    return b"llvmpipe" in gl_context.gl.glGetString(gl_context.gl.GL_RENDERER)
+
+
 @pytest.mark.parametrize(
     "quality", ["draft", Quality("s1-d01", 1, True, 16, defect_pitch_mm=0.01)], ids=str
 )
@@ -42,10 +55,10 @@ def test_two_passes_give_the_one_pass_image_bit_for_bit(quality: str | Quality) 
             for scene in SCENES:
                 a, b = one.render(scene), two.render(scene)
                 assert a.dtype == b.dtype and a.shape == b.shape
-                assert np.array_equal(a, b), scene
+                assert _same(a, b, _on_llvmpipe(two)), scene
             # a batch: tiles that do not start on the 4 x 4 block grid share blocks
             for a, b in zip(one.render_batch(SCENES), two.render_batch(SCENES), strict=True):
-                assert np.array_equal(a, b)
+                assert _same(a, b, _on_llvmpipe(two))
         variants = [two._scene_info(s)[1] for s in SCENES]
     assert sum("split" in v for v in variants) >= 5  # the two-pass path was taken
     assert "NO_DEFECTS" in variants[3]
