@@ -49,7 +49,7 @@ class ShiftOptions:
     size_mm: tuple[float, float] = (0.45, 0.75)  # seeded defect sizes, uniform, around 0.6 mm
     placement_jitter_mm: float = 0.05
     placement_jitter_deg: float = 0.05
-    teach_design: str = "random"  # or "tolerance": placements spread over +-2.5 sigma
+    teach_design: str = "tolerance"  # placements spread over +-2.5 sigma, or "random"
     save_images: bool = True
 
 

@@ -27,7 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--recipe", default=DEFAULT_RECIPE, help=f"recipe file (default {DEFAULT_RECIPE})"
     )
     p.add_argument("--good-fraction", type=float, default=0.5, help="share of good parts (0..1)")
-    p.add_argument("--teach", type=int, default=5, help="good parts taught before the shift (>= 2)")
+    p.add_argument(
+        "--teach", type=int, default=20, help="good parts taught before the shift (>= 2)"
+    )
     p.add_argument(
         "--quality", default="draft", help="camera-twin quality preset (draft, standard, fine)"
     )
@@ -54,9 +56,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--teach-design",
         choices=("random", "tolerance"),
-        default="random",
-        help="teach placements: random like production, or spread over +-2.5 sigma of the "
-        "placement tolerance (covers the tail where glints switch on; docs/shift.md)",
+        default="tolerance",
+        help="teach placements: spread over +-2.5 sigma of the placement tolerance (default; "
+        "covers the tail where glints switch on; docs/shift.md), or random like production",
     )
     p.add_argument("--no-images", action="store_true", help="do not keep capture PNGs in the store")
     p.set_defaults(func=run)
