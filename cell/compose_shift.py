@@ -218,6 +218,22 @@ def screen_pattern_source(control: str, cache_dir: Path) -> Any:
     return source
 
 
+def path_check_fn(layout: Any) -> Any:
+    """moveJ's straight joint path against the robot twin's collision model, for the dry run."""
+    from sim.robot.collision import CollisionChecker
+
+    checker = CollisionChecker(layout)
+
+    def check(a: Any, b: Any) -> str | None:
+        hit = checker.first_collision(np.stack([np.asarray(a, float), np.asarray(b, float)]))
+        if hit is None:
+            return None
+        s, contact = hit
+        return f"collides {s:.0%} along the way: {contact}"
+
+    return check
+
+
 def retract_for(layout: Any) -> tuple[Pose, Any]:
     """The robot twin's home: where the arm waits while the line exchanges the part, and where
     every cycle starts (joints_for_fn chooses the first configuration from it)."""

@@ -28,6 +28,7 @@ from cell.compose_shift import (
     covered_faces,
     joints_for_fn,
     locator,
+    path_check_fn,
     retract_for,
     rig_for,
     screen_pattern_source,
@@ -42,7 +43,7 @@ from cell.protocols.jsonlines import request
 from cell.recipe import golden as golden_mod
 from cell.recipe.engine import RecipeEngine
 from cell.recipe.inspector import RecipeInspector
-from cell.recipe.plan import Limits, compile_plan
+from cell.recipe.plan import Limits, compile_plan, path_problems
 from cell.recipe.schema import load_recipe
 from cell.results.report import SeededDefect, ShiftPart, write_report
 from cell.results.store import ResultStore
@@ -133,7 +134,7 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
             locate=locator(recipe, world.golden.mesh, intrinsics, layout),
         )
         pose_for, joints_for = tcp_pose_fn(layout), joints_for_fn(layout)
-        retract = retract_for(layout)
+        retract, path = retract_for(layout), path_check_fn(layout)
         golden_dir = out / "golden"
         await _teach(
             engine,
@@ -144,6 +145,7 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
             pose_for,
             joints_for,
             retract,
+            path,
             projector_px_per_mm,
             golden_dir,
             progress,
@@ -162,6 +164,7 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
             golden_dir=golden_dir,
             save_images=opts.save_images,
             retract=retract,
+            path=path,
         )
         refused = inspector.problems()
         if refused:
@@ -221,6 +224,7 @@ async def _teach(
     pose_for: Any,
     joints_for: Any,
     retract: Any,
+    path: Any,
     projector_px_per_mm: float,
     golden_dir: Path,
     progress: bool,
@@ -228,6 +232,9 @@ async def _teach(
     """Golden teach: ``opts.teach`` good parts, each placed anew (jitter) and imaged with
     noise, through the same engine and devices as the shift."""
     plan = compile_plan(recipe, pose_for, projector_px_per_mm, joints_for, retract)
+    blocked = path_problems(plan, path)
+    if blocked:  # refused before anything moves
+        raise RuntimeError(f"recipe {recipe.name} refused: {'; '.join(blocked)}")
     images: list[list[Any]] = [[] for _ in recipe.captures]
     design = None
     if opts.teach_design == "tolerance":

@@ -213,3 +213,19 @@ async def test_retract_follows_the_last_capture_and_the_report_waits_for_it(setu
     problems = dry_run(plan, Limits(2048, 2048), reach=lambda p: "x" if p == home else None,
                        golden=gold)  # fmt: skip
     assert problems == ["retract: pose not reachable: x"]
+
+
+def test_dry_run_refuses_a_colliding_move_of_the_cycle(tmp_path):
+    rec = recipe(tmp_path)
+    q = [(0.0,) * 6, (0.1,) * 6, (0.2,) * 6]  # home, capture 0, capture 1
+    plan = compile_plan(
+        rec, pose_for, 40, joints_for=lambda poses: q[1 : 1 + len(poses)], retract=((0,) * 6, q[0])
+    )
+    gold = golden_for(rec, texture())
+
+    def path(a, b):
+        return "forearm touches tool" if {a, b} == {q[2], q[0]} else None
+
+    problems = dry_run(plan, Limits(2048, 2048), None, gold, path)
+    assert problems == ["move capture 1 -> retract: forearm touches tool"]
+    assert dry_run(plan, Limits(2048, 2048), None, gold, lambda a, b: None) == []

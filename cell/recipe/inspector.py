@@ -20,6 +20,7 @@ from cell.recipe.engine import CycleRecord, RecipeEngine, overlays
 from cell.recipe.plan import (
     JointsFor,
     Limits,
+    PathCheck,
     Plan,
     PoseFor,
     Reach,
@@ -56,6 +57,7 @@ class RecipeInspector:
         joints_for: JointsFor | None = None,
         golden_dir: Path | None = None,
         retract: Retract | None = None,
+        path: PathCheck | None = None,
     ) -> None:
         self.engine = engine
         self.recipes = recipes
@@ -68,7 +70,7 @@ class RecipeInspector:
             assert recipe is not None
             plan = compile_plan(recipe, pose_for, projector_px_per_mm, joints_for, retract)
             golden = golden_mod.load(recipe, golden_dir)
-            problems = dry_run(plan, limits, reach, golden)
+            problems = dry_run(plan, limits, reach, golden, path)
             if problems:
                 log.warning("recipe %s refused: %s", recipe.name, "; ".join(problems))
             self._ready[rid] = _Ready(plan, golden, problems)

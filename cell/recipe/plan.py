@@ -10,6 +10,7 @@ sensor, exposures in range, golden data for every capture.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -142,9 +143,24 @@ def compile_plan(
     return Plan(recipe, tuple(steps), tuple(poses))
 
 
-def dry_run(plan: Plan, limits: Limits, reach: Reach | None, golden: GoldenSet | None) -> list[str]:
-    """Every problem that would stop this plan, checked with no device; empty when it can run."""
+PathCheck = Callable[[Joints, Joints], str | None]
+"""None when moveJ's straight joint path from the first configuration to the second is free,
+else why not (e.g. the robot twin's collision model)."""
+
+
+def dry_run(
+    plan: Plan,
+    limits: Limits,
+    reach: Reach | None,
+    golden: GoldenSet | None,
+    path: PathCheck | None = None,
+) -> list[str]:
+    """Every problem that would stop this plan, checked with no device; empty when it can run.
+    With ``path``, every move between known configurations too, including the retract back to
+    the first capture's start (the cycle repeats)."""
     problems: list[str] = []
+    if path is not None:
+        problems += path_problems(plan, path)
     for step in plan.steps:
         if isinstance(step, Move) and reach is not None:
             why = reach(step.pose)
@@ -169,3 +185,21 @@ def dry_run(plan: Plan, limits: Limits, reach: Reach | None, golden: GoldenSet |
     else:
         problems += golden.problems_for(plan.recipe)
     return problems
+
+
+def path_problems(plan: Plan, path: PathCheck) -> list[str]:
+    """The moves of one cycle (retract -> captures -> retract) whose path ``path`` refuses."""
+    moves = [s for s in plan.steps if isinstance(s, Move) and s.joints is not None]
+    retract = [m for m in moves if m.capture == RETRACT]
+    seq = retract[-1:] + [m for m in moves if m.capture != RETRACT] + retract[-1:]
+    out = []
+    for a, b in itertools.pairwise(seq):
+        assert a.joints is not None and b.joints is not None
+        why = path(a.joints, b.joints)
+        if why:
+            name = {RETRACT: "retract"}
+            out.append(
+                f"move {name.get(a.capture, f'capture {a.capture}')} -> "
+                f"{name.get(b.capture, f'capture {b.capture}')}: {why}"
+            )
+    return out
