@@ -34,7 +34,11 @@ from cell.vision import compare as cmp
 def main(argv: list[str]) -> int:
     spread = "--spread" in argv
     envelope = next((a for a in argv if a.startswith("--envelope")), None)
-    argv = [a for a in argv if a != "--spread" and not a.startswith(("--envelope", "--edge="))]
+    var = next((a for a in argv if a.startswith("--var=")), None)
+    edge = next((a for a in argv if a.startswith("--edge=")), None)
+    argv = [
+        a for a in argv if a != "--spread" and not a.startswith(("--envelope", "--edge=", "--var="))
+    ]
     if len(argv) < 3:
         print(__doc__)
         return 2
@@ -48,8 +52,12 @@ def main(argv: list[str]) -> int:
         (int(s), int(i)): p
         for s, i, p in db.execute(
             "SELECT p.serial, c.idx, c.image_path FROM captures c JOIN parts p ON p.id = c.part_id"
+            " WHERE p.verdict IS NOT NULL AND c.image_path IS NOT NULL"
         )
     }
+    # A running shift's store: only the parts finished so far (all their captures stored).
+    finished = {s for s, _ in paths}
+    truth = {s: bad for s, bad in truth.items() if s in finished}
 
     def image(serial: int, idx: int) -> np.ndarray:
         raw = cv2.imread(str(run / "store" / paths[(serial, idx)]))
@@ -60,9 +68,12 @@ def main(argv: list[str]) -> int:
     if envelope:  # --envelope or --envelope=DN: the taught range widens the bands
         margin = float(envelope.split("=", 1)[1]) if "=" in envelope else thresholds.envelope_dn
         thresholds = dataclasses.replace(thresholds, envelope=True, envelope_dn=margin)
-    edge = next((a for a in argv if a.startswith("--edge=")), None)
+    if var:  # --var=K: both bands' multiple of the taught standard deviation
+        k = float(var.split("=", 1)[1])
+        thresholds = dataclasses.replace(thresholds, var_bright=k, var_dark=k)
     if edge:  # --edge=N: the bands' dilation radius instead of the recipe's
         thresholds = dataclasses.replace(thresholds, edge_px=int(edge.split("=", 1)[1]))
+    print(f"bands: {thresholds}")
     settings = cmp.CompareSettings(
         min_quality=d.min_quality,
         max_shift_px=d.max_shift_px,

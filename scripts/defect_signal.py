@@ -1,0 +1,81 @@
+"""Ground-truth signal of seeded defects in a finished shift: what the cell could have seen.
+
+    .venv/bin/python scripts/defect_signal.py runs/s3-shift200 1071 1013 [--recipe=PATH]
+
+For each serial, renders the part with its seeded defect and the golden part at the nominal
+placement from every capture of the recipe (the commanded pose, the pattern the screen twin
+last showed: DIR/.frames/frame.npy), through an ideal sensor (no noise) at the recipe's exposure
+and region, and prints per capture the largest change and how many pixels change by >= 6 DN
+(the emblem recipe's band floor). A defect with a large change that the shift missed was lost
+to the compare's bands, not to the physics. A diagnostic, not a test.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from cell.compose_shift import World, rig_for, tcp_pose_fn
+from cell.hal import CameraSettings
+from cell.recipe.schema import load_recipe
+from sim.camera.mesh_scene import Intrinsics
+from sim.camera.twin import SimCamera
+from sim.camera.twin_wiring import make_renderer, tcp_in_part_mm, view_from_framebuffer
+from sim.robot.layout import DEFAULT_LAYOUT
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) < 2:
+        print(__doc__)
+        return 2
+    recipe_arg = next((a for a in argv if a.startswith("--recipe=")), None)
+    argv = [a for a in argv if not a.startswith("--recipe=")]
+    run, serials = Path(argv[0]), [int(s) for s in argv[1:]]
+    rec = load_recipe(
+        recipe_arg.split("=", 1)[1] if recipe_arg else "recipes/emblem-interlaced-xy.yaml"
+    )
+    manifest = json.loads((run / "manifest.json").read_text())
+    manifest = manifest["parts"] if isinstance(manifest, dict) else manifest
+    chosen = [p for p in manifest if int(p["serial"]) in serials]
+    world = World.build(rec, chosen)
+    rig = rig_for(rec)
+    w, h = rig.sensor_px
+    camera = SimCamera(
+        world.golden, Intrinsics(w, h, rig.focal_px, w / 2, h / 2), None, None,  # type: ignore[arg-type]
+        ideal=True, quality="draft",
+    )  # fmt: skip
+    renderer = make_renderer("gl", "draft")
+    view = view_from_framebuffer(np.load(run / ".frames" / "frame.npy"), rec.pattern.brightness_pct)
+    pose_for = tcp_pose_fn(DEFAULT_LAYOUT)
+    for p in chosen:
+        s = int(p["serial"])
+        print(s, [(d["kind"], d["size_mm"]) for d in p["truth"]["defects"]])
+        for i, c in enumerate(rec.captures):
+            camera.settings = CameraSettings(exposure_us=rec.camera.exposure_us, roi=c.roi)
+            pose = tcp_in_part_mm(
+                pose_for(c.yaw_deg, c.pitch_deg, c.standoff_mm),
+                DEFAULT_LAYOUT.part_centre_base_m,
+                DEFAULT_LAYOUT.part_yaw_rad,
+            )
+            images = []
+            for part in (world.golden, world.by_serial[s]):
+                camera.part = part
+                images.append(camera._expose(renderer.render(camera.scene(pose, view)), 0))
+            g, d = (im.astype(int) for im in images)
+            diff = np.abs(d - g).max(axis=-1)
+            if diff.max() == 0:
+                continue
+            ys, xs = np.nonzero(diff)
+            print(
+                f"  capture {i:2d}: max {diff.max():3d} DN, {(diff >= 6).sum():4d} px >= 6 DN, "
+                f"{len(xs):4d} px changed, at ({xs.mean():.0f}, {ys.mean():.0f}) px; golden there "
+                f"{g[ys, xs].mean():.0f} DN, {(g[ys, xs] >= 255).mean():.0%} saturated"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
