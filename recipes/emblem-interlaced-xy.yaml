@@ -3,7 +3,7 @@
 schema: cell-recipe/1
 id: 13998
 name: emblem-interlaced-xy
-version: 2
+version: 3
 part: {mesh: parts/emblem.ply, material: metal}
 pattern: {kind: interlaced-xy, rog_mm: 0.6, levels: 20, colour: true, brightness_pct: 80}
 camera: {exposure_us: 41700, gain_db: 0, pixel_format: rgb8}
@@ -64,7 +64,7 @@ captures:
   pitch_deg: 0.0
   standoff_mm: 300.0
   roi: {x_px: 504, y_px: 376, width_px: 1448, height_px: 1320}
-detection: {abs_bright: 6, abs_dark: 6, var_bright: 5, var_dark: 5, edge_px: 1, min_area_px: 8, local_shift_px: 2, envelope: true, envelope_dn: 3}
+detection: {abs_bright: 6, abs_dark: 6, var_bright: 7, var_dark: 7, edge_px: 0, min_area_px: 8, local_shift_px: 2, envelope: true, envelope_dn: 3}
 notes: >-
   v2 (2026-12-15): captures planned with the cell's own geometry, exposure and band: the study
   subset docs/study/cell-geometry/ renders the metal under 0.6 mm interlaced-xy with the light
@@ -80,6 +80,10 @@ notes: >-
   local_shift_px 2: 3 sigma of the 0.05 mm placement at 15 px/mm. envelope: the bands hold the
   taught range, so a glint that some taught placements show is not a defect (teach over the
   placement tolerance: cell line --teach-design tolerance).
+  v3: bands var 7 sigma, no 3 x 3 edge dilation (edge_px 0): taught over the tolerance, the
+  standard deviation already holds the edges' motion, and the dilation blinded the dark band at
+  every pattern edge (offline on the v2 shift's store, 40 spread taught: found 75 -> 84 of 85
+  defective parts, good rejected 0 -> 1 of 75; docs/shift.md).
 golden: {path: golden/emblem-interlaced-xy}
 plan:
   tool: cell plan
