@@ -268,8 +268,8 @@ def _summary(plan: Plan, verify: dict[str, Any] | None, seconds: float) -> dict[
         "candidates": len(plan.candidates),
         "unreachable_candidates": len(plan.unreachable),
         "tour_s": round(plan.tour_s, 3),
-        # moves of the tour whose straight joint path collides (cell.compose.COLLIDING_MOVE_S)
-        "colliding_moves": int(plan.tour_s // 1000.0),
+        # moves of the tour whose straight joint path collides (each costs COLLIDING_MOVE_S)
+        "colliding_moves": int(plan.tour_s // compose.COLLIDING_MOVE_S),
         "seconds": round(seconds, 2),
     }
     out["not_inspected_mm2"] = {k: round(v, 3) for k, v in uncovered_reasons(plan).items()}
