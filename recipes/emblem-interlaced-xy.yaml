@@ -83,8 +83,8 @@ notes: >-
   v3: bands var 7 sigma, no 3 x 3 edge dilation (edge_px 0): taught over the tolerance, the
   standard deviation already holds the edges' motion, and the dilation blinded the dark band at
   every pattern edge (offline on the v2 shift's store, 40 spread taught: found 75 -> 84 of 85
-  defective parts, good rejected 0 -> 1 of 75; 100-part shift on a fresh seed: 52 of 53
-  found, 1 of 47 good rejected; docs/shift.md).
+  defective parts, good rejected 0 -> 1 of 75; two 100-part shifts on fresh seeds: 91 of 95
+  found, 3 of 105 good rejected; docs/shift.md).
 golden: {path: golden/emblem-interlaced-xy}
 plan:
   tool: cell plan
