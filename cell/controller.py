@@ -130,6 +130,9 @@ class CellController:
 
     def _plc_lost(self, why: str) -> None:
         self.status.set_link("plc", False)
+        # A dead link's last heartbeat says nothing about the PLC that answers next (a restarted
+        # one may report the same count first): the watch starts again on the next good read.
+        self._plc_beat = None
         if self.status.raise_alarm(AlarmCode.PLC_LINK_LOST, f"PLC link lost: {why}"):
             log.error("PLC link lost: %s", why)
         self._abort(f"PLC link lost: {why}")

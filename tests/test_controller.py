@@ -95,6 +95,23 @@ async def test_plc_link_lost_aborts_and_never_writes_ok():
     assert ctl.packml.state is State.ABORTED  # stays until cleared
 
 
+async def test_plc_heartbeat_watch_restarts_after_reconnect():
+    """A restarted PLC may first report the value the dead one last did: that is not a frozen
+    heartbeat (the old value's age includes the outage). Found under load in the HIL test
+    test_modbus_server_killed_mid_cycle."""
+    plc, ctl = make(Verdict.OK)
+    await start(ctl)
+    stale = plc.inputs.heartbeat
+    plc.down = True
+    await scans(ctl, 2)
+    ctl._clock.advance(10.0)  # the outage outlasts the 3 s watchdog
+    plc.down = False
+    plc.set(heartbeat=stale - 1)  # FakePlc counts up on read: the next read returns stale
+    await scans(ctl, 1)
+    assert not ctl.status.has_alarm(AlarmCode.PLC_HEARTBEAT_LOST)
+    assert ctl.status.has_alarm(AlarmCode.PLC_LINK_LOST)
+
+
 async def test_inspector_exception_is_incomplete():
     class Boom:
         async def inspect(self, part):
