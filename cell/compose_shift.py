@@ -49,7 +49,11 @@ class ShiftOptions:
     size_mm: tuple[float, float] = (0.45, 0.75)  # seeded defect sizes, uniform, around 0.6 mm
     placement_jitter_mm: float = 0.05
     placement_jitter_deg: float = 0.05
-    teach_design: str = "tolerance"  # placements spread over +-2.5 sigma, or "random"
+    teach_design: str = "tolerance"  # placements spread over +-teach_span sigma, or "random"
+    # Half-width of the tolerance teach box in placement sigmas: +-3 sigma holds 99.2 % of
+    # placements on all three axes (+-2.5: 96.3 %); a part beyond the taught box is where the
+    # good parts' rejects came from (docs/shift.md).
+    teach_span: float = 3.0
     save_images: bool = True
 
 

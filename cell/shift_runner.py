@@ -240,7 +240,9 @@ async def _teach(
     if opts.teach_design == "tolerance":
         from sim.camera.twin_wiring import tolerance_design
 
-        design = tolerance_design(opts.teach, opts.placement_jitter_mm, opts.placement_jitter_deg)
+        design = tolerance_design(
+            opts.teach, opts.placement_jitter_mm, opts.placement_jitter_deg, opts.teach_span
+        )
     for i in tqdm(range(opts.teach), desc="teach", unit="part", disable=not progress):
         camera.set_part(world.golden)
         camera.new_placement(None if design is None else tuple(float(v) for v in design[i]))

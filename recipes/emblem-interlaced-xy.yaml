@@ -3,7 +3,7 @@
 schema: cell-recipe/1
 id: 13998
 name: emblem-interlaced-xy
-version: 3
+version: 4
 part: {mesh: parts/emblem.ply, material: metal}
 pattern: {kind: interlaced-xy, rog_mm: 0.6, levels: 20, colour: true, brightness_pct: 80}
 camera: {exposure_us: 41700, gain_db: 0, pixel_format: rgb8}
@@ -64,7 +64,7 @@ captures:
   pitch_deg: 0.0
   standoff_mm: 300.0
   roi: {x_px: 504, y_px: 376, width_px: 1448, height_px: 1320}
-detection: {abs_bright: 6, abs_dark: 6, var_bright: 7, var_dark: 7, edge_px: 0, min_area_px: 8, local_shift_px: 2, envelope: true, envelope_dn: 3}
+detection: {abs_bright: 6, abs_dark: 6, var_bright: 7, var_dark: 7, edge_px: 0, min_area_px: 8, local_shift_px: 1, envelope: true, envelope_dn: 3}
 notes: >-
   v2 (2026-12-15): captures planned with the cell's own geometry, exposure and band: the study
   subset docs/study/cell-geometry/ renders the metal under 0.6 mm interlaced-xy with the light
@@ -85,6 +85,11 @@ notes: >-
   every pattern edge (offline on the v2 shift's store, 40 spread taught: found 75 -> 84 of 85
   defective parts, good rejected 0 -> 1 of 75; two 100-part shifts on fresh seeds: 91 of 95
   found, 3 of 105 good rejected; docs/shift.md).
+  v4: local_shift_px 1. Three of the four v3 escapes were dark blobs of a crack or colour
+  defect that a 2 px shift of the golden bands "explained" (a shift into a dark square of the
+  pattern drops the dark band to 0 there); registration leaves far less local motion than the
+  placement's 3 sigma. Offline on both v3 stores (their own teach): found 91 -> 94 of 95, good
+  rejected 3 of 105 either way. Taught over +-3 sigma (cell line --teach-span, default 3).
 golden: {path: golden/emblem-interlaced-xy}
 plan:
   tool: cell plan

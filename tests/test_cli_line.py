@@ -28,9 +28,12 @@ def test_every_flag_reaches_the_shift():
             "--robot-speed",
             "3",
             "--no-images",
+            "--teach-span",
+            "2.5",
         ]
     )
     o = options(args)
+    assert o.teach_span == 2.5
     assert (o.parts, o.seed, o.out, o.good_fraction, o.teach) == (7, 3, Path("x"), 0.25, 4)
     assert (o.quality, o.engine, o.robot_host, o.robot_speed, o.save_images) == (
         "fine",

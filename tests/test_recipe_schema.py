@@ -48,9 +48,9 @@ def test_duplicate_keys_and_bad_yaml_are_refused():
 
 def test_emblem_recipe_tolerates_local_glint_motion_and_the_limit_is_checked():
     r = load_recipe(ROOT / "recipes" / "emblem-interlaced-xy.yaml")
-    assert r.detection.local_shift_px == 2
+    assert r.detection.local_shift_px == 1
     assert load_recipe(ROOT / "recipes" / "plate.yaml").detection.local_shift_px == 0
     text = (ROOT / "recipes" / "emblem-interlaced-xy.yaml").read_text()
-    text = text.replace("local_shift_px: 2", "local_shift_px: 20")
+    text = text.replace("local_shift_px: 1,", "local_shift_px: 20,")
     with pytest.raises(SchemaError, match=r"detection.local_shift_px: expected"):
         parse(load(text, "bad.yaml"), "bad.yaml")

@@ -57,8 +57,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--teach-design",
         choices=("random", "tolerance"),
         default="tolerance",
-        help="teach placements: spread over +-2.5 sigma of the placement tolerance (default; "
+        help="teach placements: spread over +-SPAN sigma of the placement tolerance (default; "
         "covers the tail where glints switch on; docs/shift.md), or random like production",
+    )
+    p.add_argument(
+        "--teach-span",
+        type=float,
+        default=3.0,
+        metavar="SPAN",
+        help="half-width of the tolerance teach box in placement sigmas (default 3)",
     )
     p.add_argument("--no-images", action="store_true", help="do not keep capture PNGs in the store")
     p.set_defaults(func=run)
@@ -67,9 +74,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from cell.shift_runner import run_shift
 
-    if args.parts < 1 or args.teach < 2 or not 0 <= args.good_fraction <= 1:
+    if (
+        args.parts < 1
+        or args.teach < 2
+        or not 0 <= args.good_fraction <= 1
+        or not 0 < args.teach_span <= 10
+    ):
         print(
-            "cell line: need --parts >= 1, --teach >= 2 and 0 <= --good-fraction <= 1",
+            "cell line: need --parts >= 1, --teach >= 2, 0 <= --good-fraction <= 1"
+            " and 0 < --teach-span <= 10",
             file=sys.stderr,
         )
         return 2
@@ -98,5 +111,6 @@ def options(args: argparse.Namespace) -> ShiftOptions:
         placement_jitter_mm=args.jitter_mm,
         placement_jitter_deg=args.jitter_deg,
         teach_design=args.teach_design,
+        teach_span=args.teach_span,
         save_images=not args.no_images,
     )
