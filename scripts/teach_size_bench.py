@@ -17,14 +17,12 @@ No rendering: it reads DIR/store. A benchmark, not a test.
 from __future__ import annotations
 
 import dataclasses
-import json
-import sqlite3
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import cv2
 import numpy as np
+import shift_store
 
 from cell.recipe.golden import teach_capture, thresholds_of
 from cell.recipe.schema import load_recipe
@@ -44,24 +42,15 @@ def main(argv: list[str]) -> int:
         return 2
     run, recipe = Path(argv[0]), load_recipe(argv[1])
     sizes = [int(n) for n in argv[2:]]
-    manifest = json.loads((run / "manifest.json").read_text())
-    parts = manifest["parts"] if isinstance(manifest, dict) else manifest
-    truth = {int(p["serial"]): bool(p["truth"]["defects"]) for p in parts}
-    db = sqlite3.connect(f"file:{run / 'store' / 'results.sqlite'}?mode=ro", uri=True)
-    paths = {
-        (int(s), int(i)): p
-        for s, i, p in db.execute(
-            "SELECT p.serial, c.idx, c.image_path FROM captures c JOIN parts p ON p.id = c.part_id"
-            " WHERE p.verdict IS NOT NULL AND c.image_path IS NOT NULL"
-        )
-    }
+    truth = shift_store.truth(run)
+    db = shift_store.connect(run)
+    paths = shift_store.image_paths(db)
     # A running shift's store: only the parts finished so far (all their captures stored).
     finished = {s for s, _ in paths}
     truth = {s: bad for s, bad in truth.items() if s in finished}
 
     def image(serial: int, idx: int) -> np.ndarray:
-        raw = cv2.imread(str(run / "store" / paths[(serial, idx)]))
-        return np.ascontiguousarray(raw[..., ::-1])
+        return shift_store.read_image(run, paths[(serial, idx)])
 
     d = recipe.detection
     thresholds = thresholds_of(recipe)
