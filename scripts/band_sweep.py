@@ -104,14 +104,7 @@ def main(argv: list[str]) -> int:
         print(__doc__)
         return 2
     rec = load_recipe(recipe_arg.split("=", 1)[1] if recipe_arg else RECIPE)
-    d = rec.detection
-    base = cmp.CompareSettings(
-        min_quality=d.min_quality,
-        max_shift_px=d.max_shift_px,
-        min_area_px=d.min_area_px,
-        strong_dn=d.strong_dn,
-        local_shift_px=d.local_shift_px,
-    )
+    base = golden.compare_settings_of(rec)
     variants = {spec: variant(spec, golden.thresholds_of(rec), base) for spec in argv[1:]}
     for run in (Path(r) for r in argv[0].split(",")):
         judge_run(run, rec, variants)

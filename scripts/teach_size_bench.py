@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import shift_store
 
-from cell.recipe.golden import teach_capture, thresholds_of
+from cell.recipe.golden import compare_settings_of, teach_capture, thresholds_of
 from cell.recipe.schema import load_recipe
 from cell.vision import compare as cmp
 
@@ -52,7 +52,6 @@ def main(argv: list[str]) -> int:
     def image(serial: int, idx: int) -> np.ndarray:
         return shift_store.read_image(run, paths[(serial, idx)])
 
-    d = recipe.detection
     thresholds = thresholds_of(recipe)
     if envelope:  # --envelope or --envelope=DN: the taught range widens the bands
         margin = float(envelope.split("=", 1)[1]) if "=" in envelope else thresholds.envelope_dn
@@ -63,13 +62,7 @@ def main(argv: list[str]) -> int:
     if edge:  # --edge=N: the bands' dilation radius instead of the recipe's
         thresholds = dataclasses.replace(thresholds, edge_px=int(edge.split("=", 1)[1]))
     print(f"bands: {thresholds}")
-    settings = cmp.CompareSettings(
-        min_quality=d.min_quality,
-        max_shift_px=d.max_shift_px,
-        min_area_px=d.min_area_px,
-        strong_dn=d.strong_dn,
-        local_shift_px=d.local_shift_px,
-    )
+    settings = compare_settings_of(recipe)
     good = sorted(s for s, bad in truth.items() if not bad)
     shifts: dict[int, list[float]] = {}
     for serial, dx, dy in db.execute(

@@ -229,3 +229,16 @@ def test_dry_run_refuses_a_colliding_move_of_the_cycle(tmp_path):
     problems = dry_run(plan, Limits(2048, 2048), None, gold, path)
     assert problems == ["move capture 1 -> retract: forearm touches tool"]
     assert dry_run(plan, Limits(2048, 2048), None, gold, lambda a, b: None) == []
+
+
+def test_compare_settings_come_from_the_recipes_detection_block():
+    rec = load_recipe(ROOT / "recipes" / "emblem-interlaced-xy.yaml")
+    s = golden_mod.compare_settings_of(rec)
+    d = rec.detection
+    assert (s.min_quality, s.max_shift_px, s.min_area_px, s.strong_dn, s.local_shift_px) == (
+        d.min_quality,
+        d.max_shift_px,
+        d.min_area_px,
+        d.strong_dn,
+        d.local_shift_px,
+    )

@@ -22,7 +22,7 @@ from typing import Any, assert_never
 from cell.clock import Clock
 from cell.hal import Camera, DeviceError, Frame, PatternScreen, Pose, Robot
 from cell.inspection import Outcome, PartInfo
-from cell.recipe.golden import GoldenSet
+from cell.recipe.golden import GoldenSet, compare_settings_of
 from cell.recipe.plan import (
     Capture,
     Compare,
@@ -93,13 +93,7 @@ class RecipeEngine:
         compares: dict[int, asyncio.Task[CompareResult]] = {}
         timings = {"motion_s": 0.0, "settle_s": 0.0, "exposure_s": 0.0, "compare_wait_s": 0.0}
         failures: list[str] = []
-        settings = CompareSettings(
-            min_quality=recipe.detection.min_quality,
-            max_shift_px=recipe.detection.max_shift_px,
-            min_area_px=recipe.detection.min_area_px,
-            strong_dn=recipe.detection.strong_dn,
-            local_shift_px=recipe.detection.local_shift_px,
-        )
+        settings = compare_settings_of(recipe)
         try:
             for step in plan.steps:
                 if isinstance(step, Move):

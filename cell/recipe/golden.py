@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from cell.recipe.schema import Recipe
+from cell.vision.compare import CompareSettings
 from cell.vision.register import align, register
 from cell.vision.variation import ThresholdModel, VariationModel, teach
 
@@ -53,6 +54,18 @@ class GoldenSet:
         if recipe.golden.version and recipe.golden.version != self.version:
             out.append(f"recipe asks for golden {recipe.golden.version}, found {self.version}")
         return out
+
+
+def compare_settings_of(recipe: Recipe) -> CompareSettings:
+    """The compare's settings from the recipe's detection block (the bands are thresholds_of)."""
+    d = recipe.detection
+    return CompareSettings(
+        min_quality=d.min_quality,
+        max_shift_px=d.max_shift_px,
+        min_area_px=d.min_area_px,
+        strong_dn=d.strong_dn,
+        local_shift_px=d.local_shift_px,
+    )
 
 
 def thresholds_of(recipe: Recipe) -> ThresholdModel:
