@@ -5,8 +5,7 @@
 
 Each variant is a comma-separated list of KEY=VALUE: the band settings var (both sigma
 multiples), abs (both floors), edge_px, envelope (0/1), envelope_dn, or any ThresholdModel field;
-the compare settings min_area_px, local_shift_px, strong_dn, strong_min_area_px,
-min_contrast_dn. Unnamed settings are the recipe's.
+the compare settings min_area_px, local_shift_px, strong_dn. Unnamed settings are the recipe's.
 For each run the bands are rebuilt from the golden data the shift taught (DIR/golden: mean, std,
 taught range), every stored part is judged with every variant, and a table prints good parts
 rejected and defective parts found (part level) with the serials that changed side. The settings
@@ -30,7 +29,7 @@ from cell.vision import compare as cmp
 from cell.vision.variation import ThresholdModel, build
 
 RECIPE = "recipes/emblem-interlaced-xy.yaml"
-COMPARE_INT = ("min_area_px", "local_shift_px", "strong_min_area_px")
+COMPARE_INT = ("min_area_px", "local_shift_px")
 
 
 def variant(spec: str, th: ThresholdModel, st: cmp.CompareSettings):
@@ -38,8 +37,8 @@ def variant(spec: str, th: ThresholdModel, st: cmp.CompareSettings):
         key, value = item.split("=", 1)
         if key in COMPARE_INT:
             st = dataclasses.replace(st, **{key: int(value)})
-        elif key in ("strong_dn", "min_contrast_dn"):
-            st = dataclasses.replace(st, **{key: float(value)})
+        elif key == "strong_dn":
+            st = dataclasses.replace(st, strong_dn=float(value))
         elif key == "var":
             th = dataclasses.replace(th, var_bright=float(value), var_dark=float(value))
         elif key == "abs":

@@ -242,4 +242,3 @@ def test_compare_settings_come_from_the_recipes_detection_block():
         d.strong_dn,
         d.local_shift_px,
     )
-    assert (s.strong_min_area_px, s.min_contrast_dn) == (d.strong_min_area_px, d.min_contrast_dn)

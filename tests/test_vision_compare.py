@@ -132,24 +132,6 @@ def test_small_but_strong_deviation_is_a_defect_faint_small_one_is_not(scene):
     assert not cmp.compare(model, speck, settings).defective
 
 
-def test_strong_blobs_may_need_two_pixels_and_faint_ones_a_contrast(scene):
-    tex, model = scene
-    base = cmp.CompareSettings(min_area_px=8, strong_dn=20)
-    single = shifted(tex, 0.4, 0.2, noise=1.5, seed=4)
-    single[150, 150] = 255  # one pixel far beyond the band
-    assert cmp.compare(model, single, base).defective
-    # Registration's sub-pixel alignment spreads one pixel over two: three are needed here.
-    three_px = cmp.CompareSettings(min_area_px=8, strong_dn=20, strong_min_area_px=3)
-    assert not cmp.compare(model, single, three_px).defective
-    single[150:152, 150:152] = 255
-    assert cmp.compare(model, single, three_px).defective
-    faint = shifted(tex, 0, 0, noise=1.5, seed=4)  # no resampling: the excess stays 2 DN
-    faint[140:144, 140:144] = np.clip(model.upper[140:144, 140:144].astype(int) + 2, 0, 255)
-    assert cmp.compare(model, faint, base).defective  # 16 px above the band by 2 DN
-    contrast = cmp.CompareSettings(min_area_px=8, strong_dn=20, min_contrast_dn=3)
-    assert not cmp.compare(model, faint, contrast).defective
-
-
 def _glints(spots, shape=(240, 240), tex_seed=3):
     """A dark specular-like image: texture in one corner for registration, and small glints."""
     tex = textured(shape, seed=tex_seed)

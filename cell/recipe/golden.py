@@ -65,8 +65,6 @@ def compare_settings_of(recipe: Recipe) -> CompareSettings:
         min_area_px=d.min_area_px,
         strong_dn=d.strong_dn,
         local_shift_px=d.local_shift_px,
-        strong_min_area_px=d.strong_min_area_px,
-        min_contrast_dn=d.min_contrast_dn,
     )
 
 

@@ -64,8 +64,6 @@ class Detection:
     strong_dn: float = 20.0
     merge_distance_mm: float = 1.0
     local_shift_px: int = 0
-    strong_min_area_px: int = 1  # a strong blob still needs this many pixels
-    min_contrast_dn: float = 0.0  # a faint blob (min_area_px or more) needs this mean excess
     envelope: bool = False  # bands also hold the taught range (cell.vision.variation)
     envelope_dn: float = 3.0
 
@@ -290,10 +288,6 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
             dm, "merge_distance_mm", "detection", 0, 100, d0.merge_distance_mm
         ),
         local_shift_px=c.number(dm, "local_shift_px", "detection", 0, 8, d0.local_shift_px, True),
-        strong_min_area_px=c.number(
-            dm, "strong_min_area_px", "detection", 1, 1 << 20, d0.strong_min_area_px, True
-        ),
-        min_contrast_dn=c.number(dm, "min_contrast_dn", "detection", 0, 4095, d0.min_contrast_dn),
         envelope=c.flag(dm, "envelope", "detection", d0.envelope),
         envelope_dn=c.number(dm, "envelope_dn", "detection", 0, 4095, d0.envelope_dn),
     )

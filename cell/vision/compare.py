@@ -37,10 +37,6 @@ class CompareSettings:
     border_px: int = 4
     # Largest local motion [px] a blob may be explained by (see _explained); 0 = off.
     local_shift_px: int = 0
-    # A strong blob (beyond the band by strong_dn) smaller than min_area_px still needs this many
-    # pixels; a faint one needs this mean excess [DN] besides its area. Defaults: off.
-    strong_min_area_px: int = 1
-    min_contrast_dn: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -65,7 +61,9 @@ class CompareResult:
         return not self.unalignable and bool(self.blobs)
 
 
-def _blobs(mask: np.ndarray, excess: np.ndarray, polarity: str, s: CompareSettings) -> list[Blob]:
+def _blobs(
+    mask: np.ndarray, excess: np.ndarray, polarity: str, min_area: int, strong_dn: float
+) -> list[Blob]:
     if cv2.countNonZero(mask) == 0:  # the common case on a good part
         return []
     # Label only the rectangle holding the flagged pixels: full-frame labelling costs ~8 ms.
@@ -79,12 +77,9 @@ def _blobs(mask: np.ndarray, excess: np.ndarray, polarity: str, s: CompareSettin
         x, y, w, h = (int(stats[i, k]) for k in (0, 1, 2, 3))
         region = labels[y : y + h, x : x + w] == i
         values = excess[y : y + h, x : x + w][region]
-        contrast = float(values.mean())
-        if area >= s.min_area_px:
-            if contrast < s.min_contrast_dn and float(values.max()) < s.strong_dn:
-                continue
-        elif area < s.strong_min_area_px or float(values.max()) < s.strong_dn:
+        if area < min_area and float(values.max()) < strong_dn:
             continue
+        contrast = float(values.mean())
         centroid = (float(centroids[i, 0]) + ox, float(centroids[i, 1]) + oy)
         out.append(Blob(polarity, area, contrast, centroid, (x + ox, y + oy, w, h)))
     return out
@@ -129,7 +124,9 @@ def compare(
         m[-b:, :] = 0
         m[:, :b] = 0
         m[:, -b:] = 0
-    blobs = _blobs(bright, over_max, "bright", s) + _blobs(dark, under_max, "dark", s)
+    blobs = _blobs(bright, over_max, "bright", s.min_area_px, s.strong_dn) + _blobs(
+        dark, under_max, "dark", s.min_area_px, s.strong_dn
+    )
     explained = 0
     if s.local_shift_px > 0 and blobs:
         flagged = cv2.bitwise_or(bright, dark)
