@@ -14,17 +14,57 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from cell.compose_shift import World, rig_for, tcp_pose_fn
 from cell.hal import CameraSettings
-from cell.recipe.schema import load_recipe
+from cell.recipe.schema import Recipe, load_recipe
 from sim.camera.mesh_scene import Intrinsics
 from sim.camera.twin import SimCamera
 from sim.camera.twin_wiring import make_renderer, tcp_in_part_mm, view_from_framebuffer
 from sim.robot.layout import DEFAULT_LAYOUT
+
+
+def nominal_renders(
+    run: Path, rec: Recipe, chosen: list[dict[str, Any]]
+) -> Iterator[tuple[int, int, np.ndarray, np.ndarray]]:
+    """(serial, capture index, golden image, image with the part's seeded defects) for every
+    chosen part and capture: the nominal placement, the commanded pose, the pattern the screen
+    twin last showed (DIR/.frames/frame.npy), an ideal sensor at the recipe's exposure and
+    region. The golden image of a capture is rendered once."""
+    world = World.build(rec, chosen)
+    rig = rig_for(rec)
+    w, h = rig.sensor_px
+    camera = SimCamera(
+        world.golden, Intrinsics(w, h, rig.focal_px, w / 2, h / 2), None, None,  # type: ignore[arg-type]
+        ideal=True, quality="draft",
+    )  # fmt: skip
+    renderer = make_renderer("gl", "draft")
+    view = view_from_framebuffer(np.load(run / ".frames" / "frame.npy"), rec.pattern.brightness_pct)
+    pose_for = tcp_pose_fn(DEFAULT_LAYOUT)
+    golden: dict[int, np.ndarray] = {}
+
+    def render(part: Any, i: int) -> np.ndarray:
+        c = rec.captures[i]
+        camera.settings = CameraSettings(exposure_us=rec.camera.exposure_us, roi=c.roi)
+        pose = tcp_in_part_mm(
+            pose_for(c.yaw_deg, c.pitch_deg, c.standoff_mm),
+            DEFAULT_LAYOUT.part_centre_base_m,
+            DEFAULT_LAYOUT.part_yaw_rad,
+        )
+        camera.part = part
+        return np.asarray(camera._expose(renderer.render(camera.scene(pose, view)), 0))
+
+    for p in chosen:
+        s = int(p["serial"])
+        for i in range(len(rec.captures)):
+            if i not in golden:
+                golden[i] = render(world.golden, i)
+            yield s, i, golden[i], render(world.by_serial[s], i)
 
 
 def main(argv: list[str]) -> int:
@@ -40,40 +80,22 @@ def main(argv: list[str]) -> int:
     manifest = json.loads((run / "manifest.json").read_text())
     manifest = manifest["parts"] if isinstance(manifest, dict) else manifest
     chosen = [p for p in manifest if int(p["serial"]) in serials]
-    world = World.build(rec, chosen)
-    rig = rig_for(rec)
-    w, h = rig.sensor_px
-    camera = SimCamera(
-        world.golden, Intrinsics(w, h, rig.focal_px, w / 2, h / 2), None, None,  # type: ignore[arg-type]
-        ideal=True, quality="draft",
-    )  # fmt: skip
-    renderer = make_renderer("gl", "draft")
-    view = view_from_framebuffer(np.load(run / ".frames" / "frame.npy"), rec.pattern.brightness_pct)
-    pose_for = tcp_pose_fn(DEFAULT_LAYOUT)
-    for p in chosen:
-        s = int(p["serial"])
-        print(s, [(d["kind"], d["size_mm"]) for d in p["truth"]["defects"]])
-        for i, c in enumerate(rec.captures):
-            camera.settings = CameraSettings(exposure_us=rec.camera.exposure_us, roi=c.roi)
-            pose = tcp_in_part_mm(
-                pose_for(c.yaw_deg, c.pitch_deg, c.standoff_mm),
-                DEFAULT_LAYOUT.part_centre_base_m,
-                DEFAULT_LAYOUT.part_yaw_rad,
-            )
-            images = []
-            for part in (world.golden, world.by_serial[s]):
-                camera.part = part
-                images.append(camera._expose(renderer.render(camera.scene(pose, view)), 0))
-            g, d = (im.astype(int) for im in images)
-            diff = np.abs(d - g).max(axis=-1)
-            if diff.max() == 0:
-                continue
-            ys, xs = np.nonzero(diff)
-            print(
-                f"  capture {i:2d}: max {diff.max():3d} DN, {(diff >= 6).sum():4d} px >= 6 DN, "
-                f"{len(xs):4d} px changed, at ({xs.mean():.0f}, {ys.mean():.0f}) px; golden there "
-                f"{g[ys, xs].mean():.0f} DN, {(g[ys, xs] >= 255).mean():.0%} saturated"
-            )
+    last = None
+    for s, i, g, d in nominal_renders(run, rec, chosen):
+        if s != last:
+            p = next(p for p in chosen if int(p["serial"]) == s)
+            print(s, [(x["kind"], x["size_mm"]) for x in p["truth"]["defects"]])
+            last = s
+        gi, di = g.astype(int), d.astype(int)
+        diff = np.abs(di - gi).max(axis=-1)
+        if diff.max() == 0:
+            continue
+        ys, xs = np.nonzero(diff)
+        print(
+            f"  capture {i:2d}: max {diff.max():3d} DN, {(diff >= 6).sum():4d} px >= 6 DN, "
+            f"{len(xs):4d} px changed, at ({xs.mean():.0f}, {ys.mean():.0f}) px; golden there "
+            f"{gi[ys, xs].mean():.0f} DN, {(gi[ys, xs] >= 255).mean():.0%} saturated"
+        )
     return 0
 
 
