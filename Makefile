@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml requirements.lock scripts/bootstrap.sh
 setup: $(STAMP)
 
 demo: setup
-	$(BIN)/cell line --parts 8 --teach 20 --robot-speed 8 --out runs/demo $(DEMO_ARGS)
+	$(BIN)/cell line --parts 8 --teach 60 --robot-speed 8 --out runs/demo $(DEMO_ARGS)
 
 # The backbone alone: PLC and screen twins, patterns shown, honest INCOMPLETE verdicts.
 demo-backbone: setup

@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--good-fraction", type=float, default=0.5, help="share of good parts (0..1)")
     p.add_argument(
-        "--teach", type=int, default=20, help="good parts taught before the shift (>= 2)"
+        "--teach", type=int, default=60, help="good parts taught before the shift (>= 2)"
     )
     p.add_argument(
         "--quality", default="draft", help="camera-twin quality preset (draft, standard, fine)"
