@@ -89,7 +89,10 @@ notes: >-
   defect that a 2 px shift of the golden bands "explained" (a shift into a dark square of the
   pattern drops the dark band to 0 there); registration leaves far less local motion than the
   placement's 3 sigma. Offline on both v3 stores (their own teach): found 91 -> 94 of 95, good
-  rejected 3 of 105 either way. Taught over +-3 sigma (cell line --teach-span, default 3).
+  rejected 3 of 105 either way. Taught over +-3 sigma (cell line --teach-span, default 3) from
+  60 parts. Validated, 200 parts on a fresh seed (9): 100 of 103 found, 1 of 97 good rejected;
+  the three escapes show in no capture beyond the bands even at the nominal placement
+  (scripts/escape_audit.py; docs/shift.md).
 golden: {path: golden/emblem-interlaced-xy}
 plan:
   tool: cell plan
