@@ -12,13 +12,13 @@ to the compare's bands, not to the physics. A diagnostic, not a test.
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import shift_store
 
 from cell.compose_shift import World, rig_for, tcp_pose_fn
 from cell.hal import CameraSettings
@@ -77,8 +77,7 @@ def main(argv: list[str]) -> int:
     rec = load_recipe(
         recipe_arg.split("=", 1)[1] if recipe_arg else "recipes/emblem-interlaced-xy.yaml"
     )
-    manifest = json.loads((run / "manifest.json").read_text())
-    manifest = manifest["parts"] if isinstance(manifest, dict) else manifest
+    manifest = shift_store.manifest(run)
     chosen = [p for p in manifest if int(p["serial"]) in serials]
     last = None
     for s, i, g, d in nominal_renders(run, rec, chosen):

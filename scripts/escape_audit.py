@@ -16,13 +16,12 @@ A diagnostic, not a test: about 4 s a part here.
 
 from __future__ import annotations
 
-import json
 import math
-import sqlite3
 import sys
 from pathlib import Path
 
 import numpy as np
+import shift_store
 from defect_signal import nominal_renders
 
 from cell.recipe import golden
@@ -69,9 +68,8 @@ def main(argv: list[str]) -> int:
     if gs is None:
         raise SystemExit(f"escape_audit: no golden data in {run / 'golden'}")
     settings = golden.compare_settings_of(rec)
-    manifest = json.loads((run / "manifest.json").read_text())
-    manifest = manifest["parts"] if isinstance(manifest, dict) else manifest
-    db = sqlite3.connect(f"file:{run / 'store' / 'results.sqlite'}?mode=ro", uri=True)
+    manifest = shift_store.manifest(run)
+    db = shift_store.connect(run)
     verdict = {int(s): v for s, v in db.execute("SELECT serial, verdict FROM parts")}
     reported: dict[int, list[tuple[float, float, float]]] = {}
     for s, x, y, z in db.execute(

@@ -9,16 +9,21 @@ from __future__ import annotations
 import json
 import sqlite3
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 
 
+def manifest(run: Path) -> list[dict[str, Any]]:
+    """The PLC twin's parts (DIR/manifest.json): serial, recipe id and the seeded truth."""
+    data = json.loads((run / "manifest.json").read_text())
+    return list(data["parts"] if isinstance(data, dict) else data)
+
+
 def truth(run: Path) -> dict[int, bool]:
-    """Serial -> whether the PLC twin seeded a defect on it (DIR/manifest.json)."""
-    manifest = json.loads((run / "manifest.json").read_text())
-    parts = manifest["parts"] if isinstance(manifest, dict) else manifest
-    return {int(p["serial"]): bool(p["truth"]["defects"]) for p in parts}
+    """Serial -> whether the PLC twin seeded a defect on it."""
+    return {int(p["serial"]): bool(p["truth"]["defects"]) for p in manifest(run)}
 
 
 def connect(run: Path) -> sqlite3.Connection:
