@@ -15,6 +15,7 @@ twins. Wiring (docs/shift.md):
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 from dataclasses import dataclass, field
@@ -82,8 +83,10 @@ def mesh_path(recipe: Recipe) -> Path:
     return _recipe_path(recipe, recipe.part.mesh)
 
 
-def covered_faces(recipe: Recipe) -> np.ndarray:
-    """Faces the recipe's captures inspect, by the planner's own rule (cell.planning)."""
+def covered_faces(recipe: Recipe, audited: bool = True) -> np.ndarray:
+    """Faces the recipe's captures inspect, by the planner's own rule (cell.planning); where
+    the recipe names a coverage audit (plan.audit.faces, scripts/coverage_audit.py), only the
+    faces it confirmed on the mesh against the taught bands."""
     from cell.compose import planner_geometry, planner_pose_fn
     from cell.planning import admissible, parts, visibility
 
@@ -108,7 +111,12 @@ def covered_faces(recipe: Recipe) -> np.ndarray:
         [(c.yaw_deg, c.pitch_deg) for c in recipe.captures], planner_pose_fn(), rig.standoff_mm
     )
     vis = visibility.evaluate(part, views, rig, success, float(plan.get("chi", 0.8)))
-    return np.flatnonzero(vis.inspected.any(axis=0))
+    faces = np.flatnonzero(vis.inspected.any(axis=0))
+    audit = plan.get("audit")
+    if audited and audit:
+        confirmed = json.loads(_recipe_path(recipe, str(audit["faces"])).read_text())["faces"]
+        faces = np.intersect1d(faces, np.asarray(confirmed, dtype=faces.dtype))
+    return faces
 
 
 def seed_manifest(recipe: Recipe, opts: ShiftOptions, faces: np.ndarray) -> list[dict[str, Any]]:

@@ -206,7 +206,8 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
             reader.close()
         print(table(timing), flush=True)
         seconds = time.monotonic() - t_start
-        return _report(out, manifest, done, status, recipe, opts, seconds, timing)
+        covered_mm2 = float(world.golden.mesh.area_faces[faces].sum())
+        return _report(out, manifest, done, status, recipe, opts, seconds, timing, covered_mm2)
     finally:
         for d in reversed(devices):
             with contextlib.suppress(Exception):
@@ -270,6 +271,7 @@ def _report(
     opts: ShiftOptions,
     seconds: float,
     timing: list[Any],
+    covered_mm2: float,
 ) -> dict[str, Any]:
     truth = {int(p["serial"]): p["truth"] for p in manifest}
     results = {r.serial: r for r in status.history}
@@ -306,6 +308,13 @@ def _report(
         "teach": opts.teach,
         "robot_speed": opts.robot_speed,
         "seconds": round(seconds, 1),
+        # The area the defects were seeded over: what "detected in the covered area" covers.
+        "covered_mm2": round(covered_mm2, 1),
+        "coverage": (
+            f"audited ({recipe.extra['plan']['audit']['faces']})"
+            if recipe.extra.get("plan", {}).get("audit")
+            else "planner"
+        ),
     }
     path = write_report(parts, out, meta, [t.to_dict() for t in timing])
     summary = json.loads((out / "summary.json").read_text())

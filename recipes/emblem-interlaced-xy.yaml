@@ -3,7 +3,7 @@
 schema: cell-recipe/1
 id: 13998
 name: emblem-interlaced-xy
-version: 4
+version: 5
 part: {mesh: parts/emblem.ply, material: metal}
 pattern: {kind: interlaced-xy, rog_mm: 0.6, levels: 20, colour: true, brightness_pct: 80}
 camera: {exposure_us: 41700, gain_db: 0, pixel_format: rgb8}
@@ -93,6 +93,14 @@ notes: >-
   60 parts. Validated, 200 parts on a fresh seed (9): 100 of 103 found, 1 of 97 good rejected;
   the three escapes show in no capture beyond the bands even at the nominal placement
   (scripts/escape_audit.py; docs/shift.md).
+  v5: the covered area is confirmed on the mesh before a shift (plan.audit): on every face the
+  planner claims, a colour, a crack and a crater of 0.45 mm (the smallest a shift seeds) at a
+  random point and direction, rendered at the nominal placement from every capture and judged
+  against a 60-part +-3 sigma teach (runs/s4-shift200-v4/golden); a face stays where all
+  three show, in each of 3 rounds of fresh samples (scripts/coverage_audit.py, seed 2027).
+  1,226 of 1,848 faces stay: 1,234 of 1,797 mm² (23.0 % of the inspectable 5,358 mm²; the
+  planner's 33.5 % above). Shown rates in the third round (on the faces two rounds kept, the
+  estimate for 0.45 mm defects there): crater 99.0 %, crack 92.2 %, colour 97.5 %.
 golden: {path: golden/emblem-interlaced-xy}
 plan:
   tool: cell plan
@@ -110,3 +118,12 @@ plan:
   greedy_captures: 14
   tour_s: 40.765
   travel_model: robot twin moveJ
+  audit:
+    faces: recipes/emblem-interlaced-xy.audit.json
+    tool: scripts/coverage_audit.py
+    size_mm: 0.45
+    rounds: 3
+    seed: 2027
+    golden_sha256_16: 946013ee70168f6d
+    confirmed_mm2: 1233.86
+    confirmed_pct: 23.03
