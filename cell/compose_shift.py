@@ -119,6 +119,19 @@ def covered_faces(recipe: Recipe, audited: bool = True) -> np.ndarray:
     return faces
 
 
+def place_on_face(
+    rng: np.random.Generator, triangle: np.ndarray, normal: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """A uniform point of a triangle and a random unit direction in its plane (a defect's
+    centre and orientation; the shift and scripts/coverage_audit.py draw them alike)."""
+    r1, r2 = rng.random(2)
+    a, b = 1 - math.sqrt(r1), math.sqrt(r1) * (1 - r2)
+    point = a * triangle[0] + b * triangle[1] + (1 - a - b) * triangle[2]
+    t = np.cross(normal, rng.normal(size=3))
+    t /= np.linalg.norm(t) or 1.0
+    return point, t
+
+
 def seed_manifest(recipe: Recipe, opts: ShiftOptions, faces: np.ndarray) -> list[dict[str, Any]]:
     """The shift's parts: a seeded mix of good parts and parts with one defect of the three
     kinds, at a random place (area-weighted over the covered faces) and size."""
@@ -134,11 +147,7 @@ def seed_manifest(recipe: Recipe, opts: ShiftOptions, faces: np.ndarray) -> list
         defects = []
         if rng.random() >= opts.good_fraction:
             k = int(rng.choice(len(faces), p=areas / areas.sum()))
-            r1, r2 = rng.random(2)
-            a, b = 1 - math.sqrt(r1), math.sqrt(r1) * (1 - r2)
-            point = a * tri[k, 0] + b * tri[k, 1] + (1 - a - b) * tri[k, 2]
-            t = np.cross(normals[k], rng.normal(size=3))
-            t /= np.linalg.norm(t) or 1.0
+            point, t = place_on_face(rng, tri[k], normals[k])
             defects.append(
                 {
                     "kind": str(rng.choice(DEFECT_KINDS)),

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -38,7 +37,14 @@ from typing import Any
 import numpy as np
 from defect_signal import nominal_renders
 
-from cell.compose_shift import DEFECT_KINDS, covered_faces, locator, mesh_path, rig_for
+from cell.compose_shift import (
+    DEFECT_KINDS,
+    covered_faces,
+    locator,
+    mesh_path,
+    place_on_face,
+    rig_for,
+)
 from cell.planning.parts import load_mesh
 from cell.recipe import golden
 from cell.recipe.schema import load_recipe
@@ -59,11 +65,7 @@ def samples(mesh: Any, faces: np.ndarray, size_mm: float, seed: int) -> list[dic
     out = []
     for f in faces:
         for kind in DEFECT_KINDS:
-            r1, r2 = rng.random(2)
-            a, b = 1 - math.sqrt(r1), math.sqrt(r1) * (1 - r2)
-            point = a * tri[f, 0] + b * tri[f, 1] + (1 - a - b) * tri[f, 2]
-            t = np.cross(normals[f], rng.normal(size=3))
-            t /= np.linalg.norm(t) or 1.0
+            point, t = place_on_face(rng, tri[f], normals[f])
             out.append(
                 {
                     "kind": str(kind),
