@@ -101,6 +101,10 @@ notes: >-
   1,226 of 1,848 faces stay: 1,234 of 1,797 mm² (23.0 % of the inspectable 5,358 mm²; the
   planner's 33.5 % above). Shown rates in the third round (on the faces two rounds kept, the
   estimate for 0.45 mm defects there): crater 99.0 %, crack 92.2 %, colour 97.5 %.
+  Validated, 200 parts on a fresh seed (10), defects seeded on the audited faces only: 102 of
+  105 found (97.1 %, as v4), 1 of 95 good rejected (a placement tail). Two escapes show in no
+  capture even at the nominal placement; under the pattern rolled by half a region they change a
+  capture by 100-225 DN (scripts/pattern_phase.py): the pattern's phase, not the face, decides.
 golden: {path: golden/emblem-interlaced-xy}
 plan:
   tool: cell plan
