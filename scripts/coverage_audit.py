@@ -1,7 +1,7 @@
 """Coverage confirmed on the mesh against the taught bands, before a shift (a priori).
 
     .venv/bin/python scripts/coverage_audit.py RUN OUT.json [--recipe=PATH] [--seed=2027]
-        [--size-mm=0.45] [--rounds=2] [--per-render=64] [--from=EARLIER.json]
+        [--size-mm=0.45] [--rounds=3] [--per-render=64] [--from=EARLIER.json]
 
 The planner marks a face inspected where the plate study says 80 % of a defect's pixels change
 by at least the band floor (plan.detect_dn). This audit asks the cell's own question instead:
@@ -15,7 +15,7 @@ render has no blob there. A face is confirmed when all three kinds are shown by 
 in every one of --rounds rounds: each round samples the faces still confirmed anew (seed +
 100 x round), so a face where a kind shows only for some points or directions is confirmed
 with a probability that falls geometrically with the rounds. --from goes on from an earlier
-audit's rounds. About 7 s per 64 defects here (14 captures); two rounds of the emblem: 20 min.
+audit's rounds. About 7 s per 64 defects here (14 captures); three rounds of the emblem: 29 min.
 
 The samples are drawn from their own seed, not from any shift's parts: nothing here knows
 which defects a shift found. Defects are rendered up to --per-render at a time, at least
@@ -44,6 +44,7 @@ from cell.compose_shift import (
     mesh_path,
     place_on_face,
     rig_for,
+    tcp_pose_fn,
 )
 from cell.planning.parts import load_mesh
 from cell.recipe import golden
@@ -111,7 +112,7 @@ def main(argv: list[str]) -> int:
     seed = int(opts.get("seed", 2027))
     size = float(opts.get("size-mm", 0.45))
     per = int(opts.get("per-render", 64))
-    n_rounds = int(opts.get("rounds", 2))
+    n_rounds = int(opts.get("rounds", 3))
     gs = golden.load(rec, run / "golden")
     if gs is None:
         raise SystemExit(f"coverage_audit: no golden data in {run / 'golden'}")
@@ -177,8 +178,6 @@ class Auditor:
     """Renders sampled defects and says which the compare shows, capture by capture."""
 
     def __init__(self, run: Path, rec: Any, gs: Any, mesh: Any, per: int) -> None:
-        from cell.compose_shift import tcp_pose_fn
-
         self.run, self.rec, self.gs, self.mesh, self.per = run, rec, gs, mesh, per
         self.settings = golden.compare_settings_of(rec)
         rig = rig_for(rec)
