@@ -213,9 +213,30 @@ def tcp_pose_fn(layout: Any) -> Any:
     return pose
 
 
+VIEW_CACHE = 4
+"""Projector views kept by the shift's pattern source: a recipe that alternates pattern phases
+(pattern_shift) shows two patterns a cycle; each is read and tabled once a shift."""
+
+
+def display_key(state: dict[str, Any]) -> str:
+    """The identity of what the screen shows, from its ``display`` state: a generated pattern is
+    its parameters (the firmware renders the same pixels for the same spec), an image its CRC,
+    anything else the display sequence. Brightness is not part of it (the view carries it)."""
+    pattern = state.get("pattern")
+    if state.get("source") == "pattern" and pattern:
+        shift = tuple(pattern.get("shift_px") or (0, 0))
+        return (
+            f"pattern:{pattern['kind']}:{pattern['cell_px']}:{pattern['levels']}:"
+            f"{int(bool(pattern['colour']))}:{shift[0]}:{shift[1]}"
+        )
+    if state.get("image_crc32") is not None:
+        return f"image:{state['image_crc32']}"
+    return f"{state.get('source')}:{state.get('sequence')}"
+
+
 def screen_pattern_source(control: str, cache_dir: Path) -> Any:
     """The projector view from the screen twin's actual display (control port ``frame``)."""
-    from sim.camera.twin_wiring import view_from_framebuffer
+    from sim.camera.twin_wiring import ProjectorView, view_from_framebuffer
 
     cache: dict[str, Any] = {}
     cache_dir.mkdir(parents=True, exist_ok=True)
@@ -223,18 +244,21 @@ def screen_pattern_source(control: str, cache_dir: Path) -> Any:
     async def source() -> Any:
         info = await request(control, "display")
         state = info.get("display", info)
-        key = f"{state.get('sequence')}:{state.get('image_crc32')}:{state.get('brightness_pct')}"
-        if key not in cache:
+        key = display_key(state)
+        brightness = float(state.get("brightness_pct", 100.0))
+        view = cache.pop(key, None)
+        if view is None:
             path = cache_dir / "frame.npy"
             answer = await request(control, "frame", path=str(path))
             if not answer.get("ok"):
                 raise RuntimeError(f"screen twin frame: {answer}")
             fb = np.load(path)
-            cache.clear()
-            cache[key] = view_from_framebuffer(
-                fb, float(state.get("brightness_pct", 100.0)), int(state.get("sequence", 0)), key
-            )
-        return cache[key]
+            view = view_from_framebuffer(fb, brightness, int(state.get("sequence", 0)), key)
+        view = ProjectorView(view.image, brightness / 100.0, int(state.get("sequence", 0)), key)
+        cache[key] = view  # most recent last
+        while len(cache) > VIEW_CACHE:
+            cache.pop(next(iter(cache)))
+        return view
 
     return source
 

@@ -199,13 +199,17 @@ class PatternSpec:
     """A pattern the screen generates itself (see :mod:`cell.patterns`).
 
     ``cell_px`` is the side of one region of the grid (ROG) on the screen in screen pixels;
-    ``levels`` is the number of wavelengths (or grey levels) in the sequence.
+    ``levels`` is the number of wavelengths (or grey levels) in the sequence. ``shift_px`` moves
+    the whole grid right and down by (x, y) screen pixels, each in 0 .. cell_px - 1: the same
+    pattern at another phase, so that a second exposure puts region edges where the first had
+    region centres.
     """
 
     kind: PatternKind
     cell_px: int
     levels: int
     colour: bool = True
+    shift_px: tuple[int, int] = (0, 0)
 
 
 @dataclass(frozen=True)

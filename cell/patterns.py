@@ -183,14 +183,36 @@ def rgb_grid(
 
 
 def render_pattern(
-    kind: PatternKind, levels: int, cell_px: int, width_px: int, height_px: int, colour: bool
+    kind: PatternKind,
+    levels: int,
+    cell_px: int,
+    width_px: int,
+    height_px: int,
+    colour: bool,
+    shift_px: tuple[int, int] = (0, 0),
 ) -> np.ndarray:
     """The pattern as a screen of ``width_px`` x ``height_px`` shows it: uint8, (H, W, 3) for
-    colour or (H, W) for grey, each region ``cell_px`` square, region (0, 0) at the top-left."""
+    colour or (H, W) for grey, each region ``cell_px`` square, region (0, 0) at the top-left.
+
+    ``shift_px`` (x, y) translates the grid right and down: screen pixel (u, v) shows region
+    (floor((u - x) / cell_px), floor((v - y) / cell_px)), indices taken modulo the sequence as
+    eqs 26 and 29 do, so a shifted pattern is the same infinite pattern seen through another
+    window.
+    """
     if cell_px < 1:
         raise ValueError(f"cell size must be >= 1 px, got {cell_px}")
-    cols = -(-width_px // cell_px)
-    rows = -(-height_px // cell_px)
-    values = rgb_grid(kind, levels, cols, rows) if colour else grey_grid(kind, levels, cols, rows)
-    up = np.repeat(np.repeat(values, cell_px, axis=0), cell_px, axis=1)[:height_px, :width_px]
-    return np.round(up * 255.0).astype(np.uint8)
+    sx, sy = shift_px
+    if not (0 <= sx < cell_px and 0 <= sy < cell_px):
+        raise ValueError(f"pattern shift must be in 0..{cell_px - 1} px, got {shift_px}")
+    # Values depend on a region's indices modulo the sequence only (eqs 26, 29): one period
+    # of n x n regions holds every value, indexed per screen row and column.
+    if kind == "reference":  # one element (eq 30): uniform white
+        period, values = 1, np.ones((1, 1, 3) if colour else (1, 1))
+    else:
+        period = int(levels)
+        grid_fn = rgb_grid if colour else grey_grid
+        values = grid_fn(kind, period, period, period)
+    codes = np.round(values * 255.0).astype(np.uint8)
+    cols = ((np.arange(width_px) - sx) // cell_px) % period
+    rows = ((np.arange(height_px) - sy) // cell_px) % period
+    return np.ascontiguousarray(codes[rows][:, cols])

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import signal
 from collections.abc import AsyncIterator, Iterator
 from dataclasses import asdict
@@ -182,22 +183,26 @@ def test_bad_crc_upload_gets_err_and_the_device_keeps_working(twin: TwinProcess,
 async def test_display_state_via_control_port_equals_what_the_driver_set(
     twin: TwinProcess, link: str, tmp_path: Path
 ) -> None:
-    spec = PatternSpec("interlaced-x", 6, 12, link == "tcp")
+    # over TCP a pattern at another phase too (the optional PAT shift words)
+    shift = (3, 2) if link == "tcp" else (0, 0)
+    spec = PatternSpec("interlaced-x", 6, 12, link == "tcp", shift)
     async with driver(url_of(twin, link)) as dev:
         await dev.set_brightness(72.5)
         state = await dev.show_pattern(spec)
+        assert state.pattern == spec
         info = await control(twin, "display")
-        assert info["display"] == asdict(state)
+        assert info["display"] == json.loads(json.dumps(asdict(state)))  # tuples as lists
         assert info["display"]["pattern"] == {
             "kind": "interlaced-x",
             "cell_px": 6,
             "levels": 12,
             "colour": link == "tcp",
+            "shift_px": list(shift),
         }
         frame_path = tmp_path / "frame.npy"
         answer = await control(twin, "frame", path=str(frame_path))
         assert answer["sequence"] == state.sequence
-        expected = render_pattern("interlaced-x", 12, 6, 1920, 1080, link == "tcp")
+        expected = render_pattern("interlaced-x", 12, 6, 1920, 1080, link == "tcp", shift)
         if expected.ndim == 2:
             expected = np.repeat(expected[:, :, None], 3, axis=2)
         np.testing.assert_array_equal(np.load(frame_path), expected)

@@ -3,7 +3,7 @@
 schema: cell-recipe/1
 id: 13998
 name: emblem-interlaced-xy
-version: 5
+version: 6
 part: {mesh: parts/emblem.ply, material: metal}
 pattern: {kind: interlaced-xy, rog_mm: 0.6, levels: 20, colour: true, brightness_pct: 80}
 camera: {exposure_us: 41700, gain_db: 0, pixel_format: rgb8}
@@ -13,57 +13,127 @@ captures:
   standoff_mm: 300.0
   roi: {x_px: 504, y_px: 352, width_px: 1448, height_px: 1320}
 - yaw_deg: 10.0
+  pitch_deg: 0.0
+  standoff_mm: 300.0
+  roi: {x_px: 504, y_px: 352, width_px: 1448, height_px: 1320}
+  pattern_shift: {x: 0.5, y: 0.5}
+- yaw_deg: 10.0
   pitch_deg: -10.0
   standoff_mm: 300.0
   roi: {x_px: 496, y_px: 352, width_px: 1424, height_px: 1320}
+- yaw_deg: 10.0
+  pitch_deg: -10.0
+  standoff_mm: 300.0
+  roi: {x_px: 496, y_px: 352, width_px: 1424, height_px: 1320}
+  pattern_shift: {x: 0.5, y: 0.5}
 - yaw_deg: 40.0
   pitch_deg: -30.0
   standoff_mm: 300.0
   roi: {x_px: 776, y_px: 528, width_px: 952, height_px: 1088}
+- yaw_deg: 40.0
+  pitch_deg: -30.0
+  standoff_mm: 300.0
+  roi: {x_px: 776, y_px: 528, width_px: 952, height_px: 1088}
+  pattern_shift: {x: 0.5, y: 0.5}
 - yaw_deg: 0.0
   pitch_deg: -40.0
   standoff_mm: 300.0
   roi: {x_px: 608, y_px: 616, width_px: 1136, height_px: 728}
 - yaw_deg: 0.0
+  pitch_deg: -40.0
+  standoff_mm: 300.0
+  roi: {x_px: 608, y_px: 616, width_px: 1136, height_px: 728}
+  pattern_shift: {x: 0.5, y: 0.5}
+- yaw_deg: 0.0
   pitch_deg: -20.0
   standoff_mm: 300.0
   roi: {x_px: 544, y_px: 304, width_px: 1032, height_px: 1440}
+- yaw_deg: 0.0
+  pitch_deg: -20.0
+  standoff_mm: 300.0
+  roi: {x_px: 544, y_px: 304, width_px: 1032, height_px: 1440}
+  pattern_shift: {x: 0.5, y: 0.5}
 - yaw_deg: -40.0
   pitch_deg: -20.0
   standoff_mm: 300.0
   roi: {x_px: 816, y_px: 416, width_px: 744, height_px: 1120}
 - yaw_deg: -40.0
+  pitch_deg: -20.0
+  standoff_mm: 300.0
+  roi: {x_px: 816, y_px: 416, width_px: 744, height_px: 1120}
+  pattern_shift: {x: 0.5, y: 0.5}
+- yaw_deg: -40.0
   pitch_deg: -70.0
   standoff_mm: 300.0
   roi: {x_px: 976, y_px: 624, width_px: 568, height_px: 624}
+- yaw_deg: -40.0
+  pitch_deg: -70.0
+  standoff_mm: 300.0
+  roi: {x_px: 976, y_px: 624, width_px: 568, height_px: 624}
+  pattern_shift: {x: 0.5, y: 0.5}
 - yaw_deg: -70.0
   pitch_deg: -40.0
   standoff_mm: 300.0
   roi: {x_px: 736, y_px: 744, width_px: 712, height_px: 512}
+- yaw_deg: -70.0
+  pitch_deg: -40.0
+  standoff_mm: 300.0
+  roi: {x_px: 736, y_px: 744, width_px: 712, height_px: 512}
+  pattern_shift: {x: 0.5, y: 0.5}
 - yaw_deg: 40.0
   pitch_deg: 20.0
   standoff_mm: 300.0
   roi: {x_px: 760, y_px: 528, width_px: 1008, height_px: 1088}
+- yaw_deg: 40.0
+  pitch_deg: 20.0
+  standoff_mm: 300.0
+  roi: {x_px: 760, y_px: 528, width_px: 1008, height_px: 1088}
+  pattern_shift: {x: 0.5, y: 0.5}
 - yaw_deg: -30.0
   pitch_deg: 10.0
   standoff_mm: 300.0
   roi: {x_px: 704, y_px: 352, width_px: 1112, height_px: 1256}
+- yaw_deg: -30.0
+  pitch_deg: 10.0
+  standoff_mm: 300.0
+  roi: {x_px: 704, y_px: 352, width_px: 1112, height_px: 1256}
+  pattern_shift: {x: 0.5, y: 0.5}
 - yaw_deg: 0.0
   pitch_deg: 10.0
   standoff_mm: 300.0
   roi: {x_px: 784, y_px: 304, width_px: 1136, height_px: 1440}
+- yaw_deg: 0.0
+  pitch_deg: 10.0
+  standoff_mm: 300.0
+  roi: {x_px: 784, y_px: 304, width_px: 1136, height_px: 1440}
+  pattern_shift: {x: 0.5, y: 0.5}
 - yaw_deg: -70.0
   pitch_deg: 50.0
   standoff_mm: 300.0
   roi: {x_px: 944, y_px: 784, width_px: 656, height_px: 440}
+- yaw_deg: -70.0
+  pitch_deg: 50.0
+  standoff_mm: 300.0
+  roi: {x_px: 944, y_px: 784, width_px: 656, height_px: 440}
+  pattern_shift: {x: 0.5, y: 0.5}
 - yaw_deg: 0.0
   pitch_deg: 50.0
   standoff_mm: 300.0
   roi: {x_px: 1120, y_px: 616, width_px: 624, height_px: 616}
+- yaw_deg: 0.0
+  pitch_deg: 50.0
+  standoff_mm: 300.0
+  roi: {x_px: 1120, y_px: 616, width_px: 624, height_px: 616}
+  pattern_shift: {x: 0.5, y: 0.5}
 - yaw_deg: -10.0
   pitch_deg: 0.0
   standoff_mm: 300.0
   roi: {x_px: 504, y_px: 376, width_px: 1448, height_px: 1320}
+- yaw_deg: -10.0
+  pitch_deg: 0.0
+  standoff_mm: 300.0
+  roi: {x_px: 504, y_px: 376, width_px: 1448, height_px: 1320}
+  pattern_shift: {x: 0.5, y: 0.5}
 detection: {abs_bright: 6, abs_dark: 6, var_bright: 7, var_dark: 7, edge_px: 0, min_area_px: 8, local_shift_px: 1, envelope: true, envelope_dn: 3}
 notes: >-
   v2 (2026-12-15): captures planned with the cell's own geometry, exposure and band: the study
@@ -105,6 +175,9 @@ notes: >-
   105 found (97.1 %, as v4), 1 of 95 good rejected (a placement tail). Two escapes show in no
   capture even at the nominal placement; under the pattern rolled by half a region they change a
   capture by 100-225 DN (scripts/pattern_phase.py): the pattern's phase, not the face, decides.
+  v6: every capture is taken twice at its pose, the second time with the pattern shifted half a
+  region in x and y (pattern_shift; docs/decisions/0003-second-pattern-phase.md): 28 exposures,
+  14 moves. The covered area is v5's audited faces, unchanged (the audit ran with one phase).
 golden: {path: golden/emblem-interlaced-xy}
 plan:
   tool: cell plan

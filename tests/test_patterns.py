@@ -84,3 +84,19 @@ def test_reference_renders_with_its_single_level():
             "reference", n, cell_px=4, width_px=8, height_px=4, colour=colour
         )
         assert (img == 255).all()
+
+
+@pytest.mark.parametrize("kind", ["linear-x", "interlaced-xy"])
+def test_a_shifted_pattern_is_the_same_pattern_moved(kind):
+    """shift_px translates the grid right and down; indices wrap modulo the sequence, so the
+    columns uncovered on the left are the regions before region 0 (eqs 26, 29 with x < 0)."""
+    plain = patterns.render_pattern(kind, 6, 5, 80, 60, True)
+    moved = patterns.render_pattern(kind, 6, 5, 80, 60, True, shift_px=(2, 3))
+    np.testing.assert_array_equal(moved[3:, 2:], plain[:-3, :-2])
+    period = 6 * 5  # the pattern repeats every n regions
+    wide = patterns.render_pattern(kind, 6, 5, 80 + period, 60 + period, True)
+    np.testing.assert_array_equal(
+        moved, wide[period - 3 : period - 3 + 60, period - 2 : period - 2 + 80]
+    )
+    with pytest.raises(ValueError, match="shift"):
+        patterns.render_pattern(kind, 6, 5, 80, 60, True, shift_px=(5, 0))

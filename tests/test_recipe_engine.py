@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -14,7 +15,8 @@ from cell.hal import CameraSettings, DeviceTimeout, DisplayState, Frame, RobotSa
 from cell.inspection import PartInfo
 from cell.recipe import golden as golden_mod
 from cell.recipe.engine import RecipeEngine
-from cell.recipe.plan import RETRACT, Limits, compile_plan, dry_run
+from cell.recipe.plan import RETRACT, Limits, Move, ShowPattern, compile_plan, dry_run
+from cell.recipe.plan import Capture as CaptureStep
 from cell.recipe.schema import load_recipe
 from cell.status import Verdict
 
@@ -62,6 +64,7 @@ class FakeScreen:
 
     async def show_pattern(self, spec):
         self.log.add("pattern")
+        self.spec = spec
         return DisplayState("pattern", 80.0, 0.0, 1920, 1080, spec)
 
 
@@ -114,7 +117,7 @@ def golden_for(rec, base):
 
 
 def pose_for(yaw, pitch, standoff):
-    return (0.0, 0.0, standoff / 1000, 0.0, 0.0, 0.0)
+    return (0.0, 0.0, standoff / 1000, 0.0, pitch / 100, yaw / 100)
 
 
 @pytest.fixture
@@ -242,3 +245,48 @@ def test_compare_settings_come_from_the_recipes_detection_block():
         d.strong_dn,
         d.local_shift_px,
     )
+
+
+def test_a_second_phase_at_the_same_pose_shows_the_shifted_pattern_and_does_not_move(tmp_path):
+    rec = recipe(tmp_path, captures=2)
+    caps = rec.captures
+    twin = [caps[0], replace(caps[0], pattern_shift=(0.5, 0.5)), caps[1]]
+    rec = replace(rec, captures=tuple(twin))
+    plan = compile_plan(rec, pose_for, projector_px_per_mm=40)
+    kinds = [type(s).__name__ for s in plan.steps]
+    assert kinds.count("Move") == 2 and kinds.count("Capture") == 3
+    shows = [s for s in plan.steps if isinstance(s, ShowPattern)]
+    base = shows[0].spec
+    assert [s.spec.shift_px for s in shows] == [(0, 0), (base.cell_px // 2,) * 2, (0, 0)]
+    # each capture's pattern comes before it, with no move in between for the second phase
+    i1, i2 = [j for j, s in enumerate(plan.steps) if isinstance(s, ShowPattern)][1:]
+    cap1 = next(
+        j for j, s in enumerate(plan.steps) if isinstance(s, CaptureStep) and s.capture == 1
+    )
+    assert i1 < cap1 < i2
+    assert not any(isinstance(s, Move) for s in plan.steps[i1:cap1])
+
+
+async def test_each_phase_is_on_screen_when_its_capture_is_taken(tmp_path):
+    rec = recipe(tmp_path, captures=1)
+    rec = replace(rec, captures=(rec.captures[0], replace(rec.captures[0], pattern_shift=(0.5, 0))))
+    base = texture()
+    gold = golden_for(rec, base)
+    plan = compile_plan(rec, pose_for, projector_px_per_mm=40)
+    log = Log()
+    screen = FakeScreen(log)
+    seen = []
+    camera = FakeCamera(log, [base.astype(np.uint8)])
+    capture = camera.capture
+
+    async def capture_with_screen(timeout_s=5.0):
+        seen.append(screen.spec.shift_px)
+        return await capture(timeout_s)
+
+    camera.capture = capture_with_screen  # type: ignore[method-assign]
+    engine = RecipeEngine(FakeRobot(log), screen, camera, ManualClock())
+    record = await engine.run(plan, gold, PartInfo(1, 1))
+    assert record.outcome.verdict is Verdict.OK, record.outcome.reason
+    cell = plan.steps[0].spec.cell_px  # type: ignore[union-attr]
+    assert seen == [(0, 0), (round(cell / 2) % cell, 0)]
+    assert log.count("move end") == 1

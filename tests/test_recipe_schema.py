@@ -54,3 +54,16 @@ def test_emblem_recipe_tolerates_local_glint_motion_and_the_limit_is_checked():
     text = text.replace("local_shift_px: 1,", "local_shift_px: 20,")
     with pytest.raises(SchemaError, match=r"detection.local_shift_px: expected"):
         parse(load(text, "bad.yaml"), "bad.yaml")
+
+
+def test_pattern_shift_is_read_in_regions_and_checked():
+    text = (ROOT / "recipes" / "plate.yaml").read_text()
+    ok = text.replace("standoff_mm: 300}", "standoff_mm: 300, pattern_shift: {x: 0.5, y: 0.25}}", 1)
+    assert parse(load(ok, "ok.yaml"), "ok.yaml").captures[0].pattern_shift == (0.5, 0.25)
+    assert load_recipe(ROOT / "recipes" / "plate.yaml").captures[0].pattern_shift == (0.0, 0.0)
+    bad = text.replace("standoff_mm: 300}", "standoff_mm: 300, pattern_shift: {x: 1, z: 0}}", 1)
+    with pytest.raises(SchemaError) as info:
+        parse(load(bad, "bad.yaml"), "bad.yaml")
+    msg = str(info.value)
+    assert "captures[0].pattern_shift.x: expected a number in [0.0, 0.999], got 1" in msg
+    assert "captures[0].pattern_shift.z: unknown field" in msg

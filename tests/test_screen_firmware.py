@@ -66,6 +66,16 @@ def test_pattern_is_rendered_at_native_resolution(fw: ScreenFirmware, colour: bo
     assert answer == f"OK {P.format_display(state)}\n".encode()
 
 
+def test_shifted_pattern_is_rendered_and_reported(fw: ScreenFirmware) -> None:
+    assert fw.feed(b"PAT interlaced-xy 5 12 COLOUR 2 4\n") == b"OK\n"
+    expected = render_pattern("interlaced-xy", 12, 5, W, H, True, (2, 4))
+    np.testing.assert_array_equal(fw.framebuffer, expected)
+    assert fw.display.pattern == PatternSpec("interlaced-xy", 5, 12, True, (2, 4))
+    assert fw.feed(b"DISP?\n").rstrip().endswith(b"colour=1 sx=2 sy=4")
+    assert fw.feed(b"PAT interlaced-xy 5 12 COLOUR 5 0\n").startswith(b"ERR 104")
+    assert fw.display.pattern == PatternSpec("interlaced-xy", 5, 12, True, (2, 4))
+
+
 def test_reference_pattern_with_one_level_is_white(fw: ScreenFirmware) -> None:
     assert fw.feed(b"PAT reference 8 1 COLOUR\n") == b"OK\n"
     assert (fw.framebuffer == 255).all()

@@ -114,10 +114,22 @@ def test_pattern_limits() -> None:
         "PAT linear-x 8 10 SEPIA",
         "PAT linear-x 8 10",
         "PAT linear-x -8 10 GREY",
+        "PAT linear-x 8 10 GREY 4",  # a shift needs both coordinates
+        "PAT linear-x 8 10 GREY 8 0",  # a whole region is the same pattern
+        "PAT linear-x 8 10 GREY 0 -1",
     ):
         with pytest.raises(P.RequestError) as err:
             P.parse_pattern(req(bad), 1920)
         assert err.value.code == P.ErrorCode.BAD_ARGUMENT, bad
+
+
+def test_pattern_shift_round_trips_and_is_sent_only_when_set() -> None:
+    spec = PatternSpec("interlaced-xy", 7, 20, True, (3, 4))
+    line = P.format_pattern(spec)
+    assert line == "PAT interlaced-xy 7 20 COLOUR 3 4"
+    assert P.parse_pattern(req(line), 1920) == spec
+    assert P.parse_pattern(req("PAT interlaced-xy 7 20 COLOUR 0 0"), 1920).shift_px == (0, 0)
+    assert P.format_pattern(PatternSpec("interlaced-xy", 7, 20, True)).endswith("COLOUR")
 
 
 # ------------------------------------------------------------------------------------- images
@@ -167,6 +179,9 @@ STATES = [
         "pattern", 42.5, 12.345678, 1920, 1080, PatternSpec("interlaced-xy", 4, 120, True), None, 7
     ),
     DisplayState("pattern", 0.0, 1.0, 64, 48, PatternSpec("reference", 1, 1, False), None, 1),
+    DisplayState(
+        "pattern", 80.0, 2.0, 1920, 1080, PatternSpec("interlaced-xy", 7, 20, True, (3, 3)), None, 9
+    ),
     DisplayState("image", 99.9, 3.5, 1920, 1080, None, 0xDEADBEEF, 3),
 ]
 
@@ -178,11 +193,11 @@ def test_display_state_round_trips(state: DisplayState) -> None:
 
 def test_display_state_text_and_extras() -> None:
     header = P.ImageHeader(64, 48, 1, 3072, 0xDEADBEEF)
-    text = P.format_display(STATES[3], header)
+    text = P.format_display(STATES[-1], header)
     assert text == (
         "source=image bright=99.9 since=3.500000 w=1920 h=1080 seq=3 crc=deadbeef iw=64 ih=48 ch=1"
     )
-    assert P.parse_display(text + " future=1") == STATES[3]
+    assert P.parse_display(text + " future=1") == STATES[-1]
     for bad in ("source=image bright=1", "source=tv bright=1 since=0 w=1 h=1 seq=0", "garbage"):
         with pytest.raises(P.AnswerError):
             P.parse_display(bad)

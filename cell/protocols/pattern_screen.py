@@ -225,12 +225,19 @@ def parse_brightness(req: Request) -> float:
 
 
 def format_pattern(spec: PatternSpec) -> str:
-    """``PAT <kind> <cell_px> <levels> <GREY|COLOUR>``"""
-    return f"PAT {spec.kind} {spec.cell_px} {spec.levels} {'COLOUR' if spec.colour else 'GREY'}"
+    """``PAT <kind> <cell_px> <levels> <GREY|COLOUR> [<shift_x_px> <shift_y_px>]``; the shift
+    is sent only when it is not (0, 0), so an unshifted pattern is the line older firmware
+    knows."""
+    line = f"PAT {spec.kind} {spec.cell_px} {spec.levels} {'COLOUR' if spec.colour else 'GREY'}"
+    if spec.shift_px != (0, 0):
+        line += f" {spec.shift_px[0]} {spec.shift_px[1]}"
+    return line
 
 
 def parse_pattern(req: Request, max_cell_px: int) -> PatternSpec:
-    _arity(req, 4, f"PAT <{'|'.join(PATTERN_KINDS)}> <cell_px> <levels> <GREY|COLOUR>")
+    usage = f"PAT <{'|'.join(PATTERN_KINDS)}> <cell_px> <levels> <GREY|COLOUR> [<sx> <sy>]"
+    if len(req.args) not in (4, 6):
+        raise RequestError(ErrorCode.BAD_ARGUMENT, f"usage: {usage}")
     kind = req.args[0].lower()
     if kind not in PATTERN_KINDS:
         raise RequestError(ErrorCode.BAD_ARGUMENT, f"unknown pattern kind {kind[:24]}")
@@ -240,7 +247,13 @@ def parse_pattern(req: Request, max_cell_px: int) -> PatternSpec:
     tone = req.args[3].upper()
     if tone not in ("GREY", "COLOUR"):
         raise RequestError(ErrorCode.BAD_ARGUMENT, "tone must be GREY or COLOUR")
-    return PatternSpec(kind, cell_px, levels, tone == "COLOUR")
+    shift = (0, 0)
+    if len(req.args) == 6:  # a shift of a whole region or more is the same pattern: refused
+        shift = (
+            _int(req.args[4], "shift_x_px", 0, cell_px - 1),
+            _int(req.args[5], "shift_y_px", 0, cell_px - 1),
+        )
+    return PatternSpec(kind, cell_px, levels, tone == "COLOUR", shift)
 
 
 # --------------------------------------------------------------------------------------- images
@@ -318,6 +331,8 @@ def format_display(state: DisplayState, image: ImageHeader | None = None) -> str
         p = state.pattern
         words += [f"kind={p.kind}", f"cell={p.cell_px}", f"levels={p.levels}"]
         words.append(f"colour={int(p.colour)}")
+        if p.shift_px != (0, 0):
+            words += [f"sx={p.shift_px[0]}", f"sy={p.shift_px[1]}"]
     if state.image_crc32 is not None:
         words.append(f"crc={format_crc(state.image_crc32)}")
     if image is not None:
@@ -343,6 +358,7 @@ def parse_display(text: str) -> DisplayState:
                 int(fields["cell"]),
                 int(fields["levels"]),
                 fields["colour"] == "1",
+                (int(fields.get("sx", 0)), int(fields.get("sy", 0))),
             )
         crc = int(fields["crc"], 16) if "crc" in fields else None
         return DisplayState(

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from cell.hal import CameraSettings, Joints, PatternSpec, Pose, Roi
+from cell.inspection import screen_pattern
 from cell.recipe.golden import GoldenSet
 from cell.recipe.schema import Recipe
 
@@ -106,6 +107,12 @@ needs clear and the next cycle starts from. The planner's tour (home, captures, 
 it; without it the next cycle's first move starts at the last capture, a move nobody checked."""
 
 
+def shifted(spec: PatternSpec, shift_regions: tuple[float, float]) -> PatternSpec:
+    """``spec`` at the phase a capture asks for: (x, y) in regions to screen pixels."""
+    sx, sy = (round(f * spec.cell_px) % spec.cell_px for f in shift_regions)
+    return replace(spec, shift_px=(sx, sy))
+
+
 def compile_plan(
     recipe: Recipe,
     pose_for: PoseFor,
@@ -113,30 +120,27 @@ def compile_plan(
     joints_for: JointsFor | None = None,
     retract: Retract | None = None,
 ) -> Plan:
-    spec = PatternSpec(
-        kind=recipe.pattern.kind,
-        cell_px=max(1, round(recipe.pattern.rog_mm * projector_px_per_mm)),
-        levels=recipe.pattern.levels,
-        colour=recipe.pattern.colour,
-    )
-    steps: list[Step] = [ShowPattern(spec, recipe.pattern.brightness_pct)]
+    base = screen_pattern(recipe, projector_px_per_mm)
+    steps: list[Step] = []
     poses = [pose_for(c.yaw_deg, c.pitch_deg, c.standoff_mm) for c in recipe.captures]
     joints = joints_for(poses) if joints_for is not None else [None] * len(poses)
+    shown: PatternSpec | None = None
     for i, cap in enumerate(recipe.captures):
         pose = poses[i]
+        spec = shifted(base, cap.pattern_shift)
+        if spec != shown:  # uploaded while the robot moves (the engine awaits it at Settle)
+            steps.append(ShowPattern(spec, recipe.pattern.brightness_pct))
+            shown = spec
         settings = CameraSettings(
             exposure_us=cap.exposure_us or recipe.camera.exposure_us,
             gain_db=recipe.camera.gain_db,
             roi=cap.roi,
             pixel_format=recipe.camera.pixel_format,
         )
-        steps += [
-            Move(i, pose, joints[i]),
-            Configure(settings),
-            Settle(cap.settle_s),
-            Capture(i),
-            Compare(i),
-        ]
+        # A second exposure at the same pose (another pattern phase) needs no move.
+        if i == 0 or poses[i] != poses[i - 1] or joints[i] != joints[i - 1]:
+            steps.append(Move(i, pose, joints[i]))
+        steps += [Configure(settings), Settle(cap.settle_s), Capture(i), Compare(i)]
     if retract is not None:  # overlaps the last compares; the Report waits for both
         steps.append(Move(RETRACT, retract[0], retract[1]))
     steps.append(Report())

@@ -49,6 +49,9 @@ class Capture:
     roi: Roi | None = None
     exposure_us: float | None = None
     settle_s: float = 0.05
+    # The pattern's phase for this exposure, (x, y) in regions, each in [0, 1): 0.5 puts region
+    # edges where the unshifted pattern has region centres (docs/decisions/0010-pattern-phase.md).
+    pattern_shift: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -192,6 +195,15 @@ def _roi(c: _Checker, node: Node | None, path: str) -> Roi | None:
     )
 
 
+def _shift(c: _Checker, node: Node | None, path: str) -> tuple[float, float]:
+    if node is None or node.value is None:
+        return (0.0, 0.0)
+    m = c.mapping(node, path, {"x", "y"})
+    # below a whole region: a shift of one region is the unshifted pattern again
+    top = 0.999
+    return (c.number(m, "x", path, 0.0, top, 0.0), c.number(m, "y", path, 0.0, top, 0.0))
+
+
 def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
     c = _Checker()
     top = c.mapping(
@@ -254,7 +266,16 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
             m = c.mapping(
                 node,
                 p,
-                {"yaw_deg", "pitch_deg", "standoff_mm", "roi", "exposure_us", "settle_s", "note"},
+                {
+                    "yaw_deg",
+                    "pitch_deg",
+                    "standoff_mm",
+                    "roi",
+                    "exposure_us",
+                    "settle_s",
+                    "pattern_shift",
+                    "note",
+                },
             )
             exp = m.get("exposure_us")
             captures.append(
@@ -265,6 +286,7 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
                     roi=_roi(c, m.get("roi"), f"{p}.roi"),
                     exposure_us=None if exp is None else c.number(m, "exposure_us", p, 1.0, 1e7),
                     settle_s=c.number(m, "settle_s", p, 0.0, 10.0, default=0.05),
+                    pattern_shift=_shift(c, m.get("pattern_shift"), f"{p}.pattern_shift"),
                 )
             )
 

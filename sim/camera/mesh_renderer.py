@@ -43,6 +43,7 @@ from sim.camera.quality import Quality, resolve
 
 MAX_TILE_PX = 2048
 MAX_DEFECTS = 64
+IMAGE_TABLES_KEPT = 4
 _UNIT_IMAGE, _UNIT_SAT, _UNIT_SHADOW = 0, 1, 2
 
 
@@ -75,6 +76,9 @@ class MeshRenderer:
         self._textures: dict[int, Any] = {}
         self._image_key: str | None = None
         self._image_mean = np.zeros(3, np.float32)
+        # Tables of the last few projector images: a recipe that alternates pattern phases
+        # would otherwise rebuild a 1080p summed-area table (~0.3 s) for every capture.
+        self._tables: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._shadow_key: tuple[Any, ...] | None = None
         self._shadow_intr: Intrinsics | None = None
         self._targets: dict[str, _Target] = {}
@@ -187,7 +191,11 @@ class MeshRenderer:
         if key == self._image_key:
             return
         gl = self._gl
-        rgba, mean, sat = image_tables(scene.projector.image)
+        tables = self._tables.pop(key, None) or image_tables(scene.projector.image)
+        self._tables[key] = tables  # most recent last
+        while len(self._tables) > IMAGE_TABLES_KEPT:
+            self._tables.pop(next(iter(self._tables)))
+        rgba, mean, sat = tables
         self._texture(_UNIT_IMAGE, rgba, gl.GL_RGBA32F, gl.GL_RGBA)
         self._texture(_UNIT_SAT, sat, gl.GL_RGBA32F, gl.GL_RGBA)
         self._image_mean = mean

@@ -207,7 +207,13 @@ class ScreenFirmware:
             # whatever the sequence, so one level renders as two.
             levels = max(spec.levels, 2)
             frame = render_pattern(
-                spec.kind, levels, spec.cell_px, self.width_px, self.height_px, spec.colour
+                spec.kind,
+                levels,
+                spec.cell_px,
+                self.width_px,
+                self.height_px,
+                spec.colour,
+                spec.shift_px,
             )
             if frame.ndim == 2:
                 frame = np.repeat(frame[:, :, None], 3, axis=2)
