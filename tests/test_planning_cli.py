@@ -67,6 +67,13 @@ def test_plan_end_to_end_and_deterministic(tmp_path, capsys, small_part):
     out.write_text(first.replace("exposure_us: 10000", "exposure_us: 5000"))
     _plan(capsys, small_part, csv, out, "--no-verify")
     assert load_recipe(out).camera.exposure_us == 5000
+    # --phases 2: every pose taken twice, the second with the pattern shifted half a region
+    _plan(capsys, small_part, csv, out, "--no-verify", "--phases", "2")
+    two = load_recipe(out)
+    assert len(two.captures) == 2 * res["captures"]
+    assert [c.pattern_shift for c in two.captures[:2]] == [(0.0, 0.0), (0.5, 0.5)]
+    assert two.captures[0].yaw_deg == two.captures[1].yaw_deg
+    assert two.extra["plan"]["phases"] == 2
 
 
 def test_plan_reference_needs_more_captures_and_errors_are_clear(tmp_path, capsys, small_part):

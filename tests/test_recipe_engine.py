@@ -64,6 +64,7 @@ class FakeScreen:
 
     async def show_pattern(self, spec):
         self.log.add("pattern")
+        await asyncio.sleep(0.001)  # a switch takes the screen some time
         self.spec = spec
         return DisplayState("pattern", 80.0, 0.0, 1920, 1080, spec)
 
@@ -290,3 +291,5 @@ async def test_each_phase_is_on_screen_when_its_capture_is_taken(tmp_path):
     cell = plan.steps[0].spec.cell_px  # type: ignore[union-attr]
     assert seen == [(0, 0), (round(cell / 2) % cell, 0)]
     assert log.count("move end") == 1
+    # the second phase's switch had no move to hide behind: it is the screen's time, not motion
+    assert record.timings["screen_s"] > 0

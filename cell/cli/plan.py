@@ -82,6 +82,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--name", default=None, help="recipe name (default: the --out file's stem)")
     p.add_argument("--no-verify", action="store_true", help="skip the face-id render check")
     p.add_argument("--no-robot", action="store_true", help="ignore robot reachability")
+    p.add_argument(
+        "--phases",
+        type=int,
+        default=1,
+        choices=range(1, 5),
+        metavar="N",
+        help="exposures per capture, the k-th with the pattern shifted k/N of a region in x and "
+        "y (pattern_shift; docs/decisions/0003-second-pattern-phase.md); default 1",
+    )
     p.set_defaults(func=run)
 
 
@@ -284,21 +293,25 @@ def recipe_dict(
     plan: Plan, args: argparse.Namespace, name: str, study: Path, travel_is_robot: bool
 ) -> dict[str, Any]:
     smap = plan.success
-    captures = []
+    captures: list[dict[str, Any]] = []
+    phases = int(getattr(args, "phases", 1))
     for r in plan.rows:
-        captures.append(
-            {
-                "yaw_deg": r.yaw_deg,
-                "pitch_deg": r.pitch_deg,
-                "standoff_mm": plan.rig.standoff_mm,
-                "roi": {
-                    "x_px": r.roi_x_px,
-                    "y_px": r.roi_y_px,
-                    "width_px": r.roi_width_px,
-                    "height_px": r.roi_height_px,
-                },
-            }
-        )
+        capture = {
+            "yaw_deg": r.yaw_deg,
+            "pitch_deg": r.pitch_deg,
+            "standoff_mm": plan.rig.standoff_mm,
+            "roi": {
+                "x_px": r.roi_x_px,
+                "y_px": r.roi_y_px,
+                "width_px": r.roi_width_px,
+                "height_px": r.roi_height_px,
+            },
+        }
+        # Further exposures at the same pose with the pattern at other phases: the robot stays,
+        # the screen shifts (a defect under a region's centre lies on an edge in the other).
+        captures.append(capture)
+        for k in range(1, phases):
+            captures.append({**capture, "pattern_shift": {"x": k / phases, "y": k / phases}})
     mesh = _mesh_ref(plan.part.source, args.part, args.out)
     digest = hashlib.sha256(study.read_bytes()).hexdigest()[:16]
     return {
@@ -336,6 +349,7 @@ def recipe_dict(
             "greedy_captures": len(plan.greedy.captures),
             "tour_s": round(plan.tour_s, 3),
             "travel_model": "robot twin moveJ" if travel_is_robot else "angular proxy",
+            "phases": phases,
         },
     }
 

@@ -91,7 +91,14 @@ class RecipeEngine:
         records = [CaptureRecord(i) for i in range(len(recipe.captures))]
         pending: list[asyncio.Task[Any]] = []
         compares: dict[int, asyncio.Task[CompareResult]] = {}
-        timings = {"motion_s": 0.0, "settle_s": 0.0, "exposure_s": 0.0, "compare_wait_s": 0.0}
+        timings = {
+            "motion_s": 0.0,
+            "screen_s": 0.0,  # waiting for a pattern switch that no move hid (same pose)
+            "settle_s": 0.0,
+            "exposure_s": 0.0,
+            "compare_wait_s": 0.0,
+        }
+        moving = False
         failures: list[str] = []
         settings = compare_settings_of(recipe)
         try:
@@ -103,6 +110,7 @@ class RecipeEngine:
                         else self.robot.move_pose(step.pose)
                     )
                     pending.append(asyncio.create_task(move))
+                    moving = True
                 elif isinstance(step, ShowPattern):
                     if self._shown != (step.spec, step.brightness_pct):
                         pending.append(asyncio.create_task(self._show(step)))
@@ -112,7 +120,8 @@ class RecipeEngine:
                     tm = time.perf_counter()
                     await self._await_all(pending)
                     pending = []
-                    timings["motion_s"] += time.perf_counter() - tm
+                    timings["motion_s" if moving else "screen_s"] += time.perf_counter() - tm
+                    moving = False
                     await self.clock.sleep(step.seconds)
                     timings["settle_s"] += step.seconds
                 elif isinstance(step, Capture):
@@ -168,7 +177,11 @@ class RecipeEngine:
         timings["cycle_s"] = time.perf_counter() - t0
         timings["overhead_s"] = max(
             0.0,
-            timings["cycle_s"] - timings["motion_s"] - timings["settle_s"] - timings["exposure_s"],
+            timings["cycle_s"]
+            - timings["motion_s"]
+            - timings["screen_s"]
+            - timings["settle_s"]
+            - timings["exposure_s"],
         )
         record = CycleRecord(part, plan, records, defects, outcome, timings)
         if self.on_cycle is not None:

@@ -89,6 +89,7 @@ def stage_timings(store: ResultStore) -> list[StageTiming]:
         for k in (
             "motion",
             "pattern",
+            "screen",
             "settle",
             "render",
             "compare",
@@ -112,9 +113,11 @@ def stage_timings(store: ResultStore) -> list[StageTiming]:
         acc["compare"] += [1e3 * c["compare_s"] for c in caps if "compare_s" in c]
         acc["motion"].append(1e3 * t.get("motion_s", 0.0) / n)
         acc["settle"].append(1e3 * t.get("settle_s", 0.0) / n)
+        acc["screen"].append(1e3 * t.get("screen_s", 0.0) / n)
         acc["wait"].append(1e3 * t.get("compare_wait_s", 0.0) / n)
         if len(exposures) == n:  # a capture that failed has no exposure time to subtract
-            rest = t["cycle_s"] - t.get("motion_s", 0.0) - t.get("settle_s", 0.0) - sum(exposures)
+            waits = t.get("motion_s", 0.0) + t.get("screen_s", 0.0) + t.get("settle_s", 0.0)
+            rest = t["cycle_s"] - waits - sum(exposures)
             acc["overhead"].append(1e3 * max(0.0, rest) / n)
             if row.finished_at is not None:
                 storing = max(0.0, row.finished_at - row.started_at - t["cycle_s"])
@@ -123,12 +126,13 @@ def stage_timings(store: ResultStore) -> list[StageTiming]:
     labels = {
         "motion": ("motion (pattern upload and configure overlap it)", None),
         "pattern": ("pattern upload", None),
+        "screen": ("pattern switch not hidden behind motion (same pose)", None),
         "settle": ("settle", None),
         "render": ("exposure (camera twin: render)", None),
         "compare": ("compare (register, difference, blobs)", COMPARE_TARGET_MS),
         "wait": ("compare not hidden behind motion", None),
         "overhead": (
-            "controller overhead (cycle - motion - settle - exposure)",
+            "controller overhead (cycle - motion - switch - settle - exposure)",
             OVERHEAD_TARGET_MS,
         ),
         "store": ("storing the results (the verdict waits for it)", None),
