@@ -22,11 +22,36 @@ import shift_store
 
 from cell.compose_shift import World, rig_for, tcp_pose_fn
 from cell.hal import CameraSettings
+from cell.inspection import screen_pattern
+from cell.patterns import render_pattern
+from cell.recipe.plan import shifted
 from cell.recipe.schema import Recipe, load_recipe
 from sim.camera.mesh_scene import Intrinsics
 from sim.camera.twin import SimCamera
 from sim.camera.twin_wiring import make_renderer, tcp_in_part_mm, view_from_framebuffer
 from sim.robot.layout import DEFAULT_LAYOUT
+
+
+def _views(rec: Recipe, last: np.ndarray, throw: float) -> list[Any]:
+    """The projector view of each capture: the frame the screen twin last showed where the
+    recipe has one pattern phase; where it alternates phases (pattern_shift), each capture's
+    pattern as the firmware renders it (cell.patterns, the shift runner's projector scale)."""
+    brightness = rec.pattern.brightness_pct
+    if all(c.pattern_shift == (0.0, 0.0) for c in rec.captures):
+        return [view_from_framebuffer(last, brightness)] * len(rec.captures)
+    h, w = last.shape[:2]
+    base = screen_pattern(rec, w * throw / rec.captures[0].standoff_mm)
+    out: dict[tuple[int, int], Any] = {}
+    views = []
+    for c in rec.captures:
+        spec = shifted(base, c.pattern_shift)
+        if spec.shift_px not in out:
+            fb = render_pattern(
+                spec.kind, max(spec.levels, 2), spec.cell_px, w, h, spec.colour, spec.shift_px
+            )
+            out[spec.shift_px] = view_from_framebuffer(fb, brightness)
+        views.append(out[spec.shift_px])
+    return views
 
 
 def nominal_renders(
@@ -44,7 +69,8 @@ def nominal_renders(
         ideal=True, quality="draft",
     )  # fmt: skip
     renderer = make_renderer("gl", "draft")
-    view = view_from_framebuffer(np.load(run / ".frames" / "frame.npy"), rec.pattern.brightness_pct)
+    last = np.load(run / ".frames" / "frame.npy")
+    views = _views(rec, last, camera.projector_throw)
     pose_for = tcp_pose_fn(DEFAULT_LAYOUT)
     golden: dict[int, np.ndarray] = {}
 
@@ -57,7 +83,7 @@ def nominal_renders(
             DEFAULT_LAYOUT.part_yaw_rad,
         )
         camera.part = part
-        return np.asarray(camera._expose(renderer.render(camera.scene(pose, view)), 0))
+        return np.asarray(camera._expose(renderer.render(camera.scene(pose, views[i])), 0))
 
     for p in chosen:
         s = int(p["serial"])

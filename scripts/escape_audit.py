@@ -2,7 +2,11 @@
 golden bands) or the shift (the bands show it at the nominal placement, the production image
 did not).
 
-    .venv/bin/python scripts/escape_audit.py runs/s4-shift200-v4 [--recipe=PATH]
+    .venv/bin/python scripts/escape_audit.py runs/s4-shift200-v4 [--recipe=PATH] [--serials=A,B]
+
+With --serials, only those parts, each listed with the captures that show it. DIR/golden may be
+a link to another run's golden data (another recipe's teach of the same part), e.g. to ask
+whether a later recipe would show an earlier shift's escapes.
 
 For every defective part of the run, each capture is rendered at the nominal placement with and
 without the part's seeded defects (scripts/defect_signal.py's renders: ideal sensor, the
@@ -56,7 +60,9 @@ def shown(
 
 def main(argv: list[str]) -> int:
     recipe_arg = next((a for a in argv if a.startswith("--recipe=")), None)
-    argv = [a for a in argv if not a.startswith("--recipe=")]
+    serials_arg = next((a for a in argv if a.startswith("--serials=")), None)
+    only = {int(x) for x in serials_arg.split("=", 1)[1].split(",")} if serials_arg else None
+    argv = [a for a in argv if not a.startswith(("--recipe=", "--serials="))]
     if len(argv) != 1:
         print(__doc__)
         return 2
@@ -80,7 +86,9 @@ def main(argv: list[str]) -> int:
     chosen = [
         p
         for p in manifest
-        if p["truth"]["defects"] and verdict.get(int(p["serial"])) in ("OK", "NOK", "INCOMPLETE")
+        if p["truth"]["defects"]
+        and verdict.get(int(p["serial"])) in ("OK", "NOK", "INCOMPLETE")
+        and (only is None or int(p["serial"]) in only)
     ]
     by_capture: dict[int, list[int]] = {}
     for s, i, g, d in nominal_renders(run, rec, chosen):
@@ -96,7 +104,7 @@ def main(argv: list[str]) -> int:
         )
         caps = by_capture.get(s, [])
         table[(bool(caps), found)] += 1
-        if not found or not caps:
+        if not found or not caps or only is not None:
             d = p["truth"]["defects"][0]
             print(
                 f"{s:>6} {d['kind']:7} {d['size_mm']:5.2f}  {caps!s:24} "
