@@ -178,6 +178,10 @@ notes: >-
   v6: every capture is taken twice at its pose, the second time with the pattern shifted half a
   region in x and y (pattern_shift; docs/decisions/0003-second-pattern-phase.md): 28 exposures,
   14 moves. The covered area is v5's audited faces, unchanged (the audit ran with one phase).
+  Validated, 200 parts on a fresh seed (11): 104 of 104 found, 0 of 96 good rejected, mean
+  cycle 19.5 s (v5 12.8 s). On that seed the unshifted exposures alone also found all 104
+  (scripts/phase_split.py); v5's two escapes that no unshifted capture shows at the nominal
+  placement are shown by shifted ones against this teach (docs/shift.md).
 golden: {path: golden/emblem-interlaced-xy}
 plan:
   tool: cell plan
@@ -195,6 +199,7 @@ plan:
   greedy_captures: 14
   tour_s: 40.765
   travel_model: robot twin moveJ
+  phases: 2
   audit:
     faces: recipes/emblem-interlaced-xy.audit.json
     tool: scripts/coverage_audit.py
