@@ -147,11 +147,14 @@ def table(rows: list[StageTiming]) -> str:
     def f(v: float | None) -> str:
         return "-" if v is None else f"{v:.1f}"
 
-    lines = [f"{'per capture [ms]':<58} {'n':>4} {'median':>8} {'p95':>8} {'max':>8} {'target':>7}"]
+    w = max([58, *(len(r.label) for r in rows)])
+    lines = [
+        f"{'per capture [ms]':<{w}} {'n':>4} {'median':>8} {'p95':>8} {'max':>8} {'target':>7}"
+    ]
     for r in rows:
         verdict = " not recorded" if not r.n else {True: " met", False: " MISSED", None: ""}[r.met]
         lines.append(
-            f"{r.label:<58} {r.n:>4} {f(r.median_ms):>8} {f(r.p95_ms):>8} {f(r.max_ms):>8} "
+            f"{r.label:<{w}} {r.n:>4} {f(r.median_ms):>8} {f(r.p95_ms):>8} {f(r.max_ms):>8} "
             f"{f(r.target_ms):>7}{verdict}"
         )
     return "\n".join(lines)
