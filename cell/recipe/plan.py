@@ -128,7 +128,7 @@ def compile_plan(
     for i, cap in enumerate(recipe.captures):
         pose = poses[i]
         spec = shifted(base, cap.pattern_shift)
-        if spec != shown:  # uploaded while the robot moves (the engine awaits it at Settle)
+        if spec != shown:  # sent with the move where there is one; awaited at the Settle
             steps.append(ShowPattern(spec, recipe.pattern.brightness_pct))
             shown = spec
         settings = CameraSettings(

@@ -50,7 +50,7 @@ class Capture:
     exposure_us: float | None = None
     settle_s: float = 0.05
     # The pattern's phase for this exposure, (x, y) in regions, each in [0, 1): 0.5 puts region
-    # edges where the unshifted pattern has region centres (docs/decisions/0010-pattern-phase.md).
+    # edges where the unshifted pattern has region centres (docs/decisions/0003-second-pattern-phase.md).
     pattern_shift: tuple[float, float] = (0.0, 0.0)
 
 
