@@ -16,66 +16,33 @@ import logging
 from collections.abc import Awaitable, Callable, Mapping
 from typing import Any
 
+from cell.protocols.loopback import LOOPBACK, LoopbackServer
+
 log = logging.getLogger(__name__)
 
 Handler = Callable[[dict[str, Any]], Awaitable[dict[str, Any]] | dict[str, Any]]
 MAX_LINE = 1 << 20
 
 
-class ControlServer:
+class ControlServer(LoopbackServer):
     """Serves ``handlers`` (command name -> handler) on a JSON-lines TCP port."""
 
-    def __init__(self, handlers: Mapping[str, Handler], host: str = "127.0.0.1", port: int = 0):
+    def __init__(self, handlers: Mapping[str, Handler], host: str = LOOPBACK, port: int = 0):
+        super().__init__(host=host, port=port, limit=MAX_LINE)
         self._handlers = dict(handlers)
-        self._host = host
-        self._port = port
-        self._server: asyncio.Server | None = None
-        self._clients: set[asyncio.Task[None]] = set()
 
-    @property
-    def address(self) -> str:
-        if self._server is None:
-            raise RuntimeError("control server not started")
-        host, port = self._server.sockets[0].getsockname()[:2]
-        return f"{host}:{port}"
-
-    async def start(self) -> None:
-        self._server = await asyncio.start_server(
-            self._serve, self._host, self._port, limit=MAX_LINE
-        )
-
-    async def close(self) -> None:
-        if self._server is not None:
-            self._server.close()
-            for t in list(self._clients):
-                t.cancel()
-            await asyncio.gather(*self._clients, return_exceptions=True)
-            await self._server.wait_closed()
-            self._server = None
-
-    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        task = asyncio.current_task()
-        assert task is not None
-        self._clients.add(task)
-        try:
-            while True:
-                try:
-                    line = await reader.readline()
-                except (ValueError, asyncio.LimitOverrunError):
-                    writer.write(b'{"ok": false, "error": "line too long"}\n')
-                    break
-                if not line:
-                    break
-                answer = await self.handle_line(line)
-                writer.write(json.dumps(answer).encode() + b"\n")
-                await writer.drain()
-        except (ConnectionError, asyncio.CancelledError):
-            pass
-        finally:
-            self._clients.discard(task)
-            writer.close()
-            with contextlib.suppress(Exception):
-                await writer.wait_closed()
+    async def handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        while True:
+            try:
+                line = await reader.readline()
+            except (ValueError, asyncio.LimitOverrunError):
+                writer.write(b'{"ok": false, "error": "line too long"}\n')
+                break
+            if not line:
+                break
+            answer = await self.handle_line(line)
+            writer.write(json.dumps(answer).encode() + b"\n")
+            await writer.drain()
 
     async def handle_line(self, line: bytes) -> dict[str, Any]:
         try:
