@@ -9,11 +9,11 @@ protective stop, and it is refused during the first seconds after the stop, as o
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from cell.protocols.loopback import LOOPBACK, LoopbackServer
 from sim.robot.controller import RobotMode, SafetyMode
 
 if TYPE_CHECKING:
@@ -26,58 +26,23 @@ GREETING = "Connected: Universal Robots Dashboard Server"
 SERIAL_NUMBER = "20235500001"
 
 
-class DashboardServer:
-    def __init__(self, ctl: UrControllerSim, host: str = "127.0.0.1", port: int = DASHBOARD_PORT):
+class DashboardServer(LoopbackServer):
+    def __init__(self, ctl: UrControllerSim, host: str = LOOPBACK, port: int = DASHBOARD_PORT):
+        super().__init__(host=host, port=port)
         self._ctl = ctl
-        self._host = host
-        self._port = port
-        self._server: asyncio.Server | None = None
-        self._clients: set[asyncio.Task[None]] = set()
         self.log: list[str] = []
 
-    async def start(self) -> None:
-        self._server = await asyncio.start_server(
-            self._serve, self._host, self._port, reuse_address=True
-        )
-
-    async def close(self) -> None:
-        if self._server is not None:
-            self._server.close()
-            await self.drop_connections()
-            await self._server.wait_closed()
-            self._server = None
-
-    async def drop_connections(self) -> None:
-        tasks = list(self._clients)
-        for t in tasks:
-            t.cancel()
-        await asyncio.gather(*tasks, return_exceptions=True)
-
-    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        task = asyncio.current_task()
-        assert task is not None
-        self._clients.add(task)
-        try:
-            writer.write((GREETING + "\n").encode())
+    async def handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        writer.write((GREETING + "\n").encode())
+        await writer.drain()
+        while line := await reader.readline():
+            request = line.decode("utf-8", "replace").strip()
+            answer = await self.answer(request)
+            self.log = [*self.log[-49:], request]
+            writer.write((answer + "\n").encode())
             await writer.drain()
-            while True:
-                line = await reader.readline()
-                if not line:
-                    break
-                request = line.decode("utf-8", "replace").strip()
-                answer = await self.answer(request)
-                self.log = [*self.log[-49:], request]
-                writer.write((answer + "\n").encode())
-                await writer.drain()
-                if request.lower() == "quit":
-                    break
-        except (ConnectionError, asyncio.CancelledError):
-            pass
-        finally:
-            self._clients.discard(task)
-            writer.close()
-            with contextlib.suppress(Exception):
-                await writer.wait_closed()
+            if request.lower() == "quit":
+                break
 
     async def answer(self, request: str) -> str:
         ctl = self._ctl

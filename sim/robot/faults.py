@@ -105,7 +105,7 @@ class RobotFaults:
             "speed_fraction": ctl.speed_fraction,
             "sim_time_s": ctl.sim_time_s,
             "stalled": ctl.stalled,
-            "rtde_clients": self._twin.rtde.client_count,
+            "rtde_clients": self._twin.rtde.clients,
         }
 
     def handlers(self) -> dict[str, Handler]:

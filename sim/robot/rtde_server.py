@@ -10,13 +10,13 @@ by one connection at a time: a second connection asking for a field in use is an
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import struct
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from cell.protocols.loopback import LOOPBACK, LoopbackServer
 from sim.robot.rtde_fields import (
     INPUT_TYPES,
     OUTPUT_TYPES,
@@ -76,52 +76,16 @@ class _Session:
     stream: asyncio.Task[None] | None = None
 
 
-class RtdeServer:
+class RtdeServer(LoopbackServer):
     """Serves RTDE for one controller."""
 
-    def __init__(self, backend: RtdeBackend, host: str = "127.0.0.1", port: int = RTDE_PORT):
+    def __init__(self, backend: RtdeBackend, host: str = LOOPBACK, port: int = RTDE_PORT):
+        super().__init__(host=host, port=port)
         self._backend = backend
-        self._host = host
-        self._port = port
-        self._server: asyncio.Server | None = None
-        self._sessions: dict[asyncio.Task[None], _Session] = {}
         self._owners: dict[str, _Session] = {}
 
-    @property
-    def port(self) -> int:
-        assert self._server is not None
-        return int(self._server.sockets[0].getsockname()[1])
-
-    @property
-    def client_count(self) -> int:
-        return len(self._sessions)
-
-    async def start(self) -> None:
-        self._server = await asyncio.start_server(
-            self._serve, self._host, self._port, reuse_address=True
-        )
-
-    async def close(self) -> None:
-        if self._server is not None:
-            self._server.close()
-            await self.drop_connections()
-            await self._server.wait_closed()
-            self._server = None
-
-    async def drop_connections(self) -> None:
-        """Close every client connection (a fault, or part of a restart)."""
-        tasks = list(self._sessions)
-        for t in tasks:
-            t.cancel()
-        await asyncio.gather(*tasks, return_exceptions=True)
-
-    # ------------------------------------------------------------------------------ sessions
-
-    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        task = asyncio.current_task()
-        assert task is not None
+    async def handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         session = _Session(writer)
-        self._sessions[task] = session
         try:
             while True:
                 head = await reader.readexactly(HEADER.size)
@@ -129,14 +93,8 @@ class RtdeServer:
                 payload = await reader.readexactly(max(0, size - HEADER.size))
                 self._handle(session, kind, payload)
                 await writer.drain()
-        except (asyncio.IncompleteReadError, ConnectionError, asyncio.CancelledError):
-            pass
         finally:
             self._end(session)
-            del self._sessions[task]
-            writer.close()
-            with contextlib.suppress(Exception):
-                await writer.wait_closed()
 
     def _end(self, session: _Session) -> None:
         if session.stream is not None:

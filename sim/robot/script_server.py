@@ -11,11 +11,11 @@ the control port's ``messages``).
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import re
 from typing import TYPE_CHECKING
 
+from cell.protocols.loopback import LOOPBACK, LoopbackServer
 from sim.robot.script_runtime import program_body
 
 if TYPE_CHECKING:
@@ -55,51 +55,16 @@ class ProgramFramer:
         return done
 
 
-class ScriptServer:
-    def __init__(self, ctl: UrControllerSim, host: str = "127.0.0.1", port: int = SCRIPT_PORT):
+class ScriptServer(LoopbackServer):
+    def __init__(self, ctl: UrControllerSim, host: str = LOOPBACK, port: int = SCRIPT_PORT):
+        super().__init__(host=host, port=port)
         self._ctl = ctl
-        self._host = host
-        self._port = port
-        self._server: asyncio.Server | None = None
-        self._clients: set[asyncio.Task[None]] = set()
         self.received: list[tuple[str, str]] = []
 
-    async def start(self) -> None:
-        self._server = await asyncio.start_server(
-            self._serve, self._host, self._port, reuse_address=True
-        )
-
-    async def close(self) -> None:
-        if self._server is not None:
-            self._server.close()
-            await self.drop_connections()
-            await self._server.wait_closed()
-            self._server = None
-
-    async def drop_connections(self) -> None:
-        tasks = list(self._clients)
-        for t in tasks:
-            t.cancel()
-        await asyncio.gather(*tasks, return_exceptions=True)
-
-    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        task = asyncio.current_task()
-        assert task is not None
-        self._clients.add(task)
+    async def handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         framer = ProgramFramer()
-        try:
-            while True:
-                data = await reader.read(65536)
-                if not data:
-                    break
-                for name, text in framer.feed(data):
-                    self.received = [*self.received[-7:], (name, text)]
-                    log.info("program %s received (%d bytes)", name, len(text))
-                    self._ctl.start_program(name, program_body(self._ctl, name, text))
-        except (ConnectionError, asyncio.CancelledError):
-            pass
-        finally:
-            self._clients.discard(task)
-            writer.close()
-            with contextlib.suppress(Exception):
-                await writer.wait_closed()
+        while data := await reader.read(65536):
+            for name, text in framer.feed(data):
+                self.received = [*self.received[-7:], (name, text)]
+                log.info("program %s received (%d bytes)", name, len(text))
+                self._ctl.start_program(name, program_body(self._ctl, name, text))

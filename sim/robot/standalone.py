@@ -11,12 +11,9 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
-import json
-import signal
-import sys
 
 from cell.clock import AcceleratedClock
+from cell.protocols.loopback import serve_until_signal
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -51,18 +48,6 @@ async def _serve(args: argparse.Namespace) -> int:
         unlock_delay_s=args.unlock_delay,
         ports=TwinPorts(control=args.control_port),
     )
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, stop.set)
-    try:
-        await twin.start()
-        print(json.dumps(twin.describe()))
-        sys.stdout.flush()
-        await stop.wait()
-    finally:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            with contextlib.suppress(Exception):
-                loop.remove_signal_handler(sig)
-        await twin.close()
-    return 0
+    return await serve_until_signal(
+        twin.start, twin.close, twin.describe, name="robot twin", where=args.host
+    )
