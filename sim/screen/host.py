@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from cell.clock import Clock, MonotonicClock
+from cell.protocols.loopback import LoopbackServer
 from sim.control import ControlServer, Handler
 from sim.screen.firmware import ScreenFirmware, ScreenSession
 
@@ -54,16 +55,14 @@ class ScreenHost:
     ) -> None:
         self.firmware = firmware
         self._host = host
-        self._port = port
         self._want_pty = pty
         self._control_port = control_port
         self._clock = clock or MonotonicClock()
         self._poll_interval_s = poll_interval_s
         self._slow_s = 0.0
-        self._server: asyncio.Server | None = None
+        self._tcp = LoopbackServer(self._serve_tcp, host, port)
         self._control: ControlServer | None = None
         self._tasks: set[asyncio.Task[None]] = set()
-        self._tcp_writers: set[asyncio.StreamWriter] = set()
         self._links: dict[ScreenSession, Callable[[bytes], None]] = {}
         self._master_fd: int | None = None
         self._slave_fd: int | None = None
@@ -74,7 +73,7 @@ class ScreenHost:
     # ------------------------------------------------------------------------------ lifecycle
 
     async def start(self) -> None:
-        self._server = await asyncio.start_server(self._serve_tcp, self._host, self._port)
+        await self._tcp.start()
         if self._want_pty:
             self._open_pty()
         if self._control_port is not None:
@@ -86,25 +85,18 @@ class ScreenHost:
         if self._control is not None:
             await self._control.close()
             self._control = None
-        if self._server is not None:
-            self._server.close()
-        for w in list(self._tcp_writers):
-            w.transport.abort()
+        await self._tcp.close(abort=True)
         for t in list(self._tasks):
             t.cancel()
         await asyncio.gather(*self._tasks, return_exceptions=True)
-        if self._server is not None:
-            await self._server.wait_closed()
-            self._server = None
         self._close_pty()
 
     @property
     def url(self) -> str:
         """The pyserial URL of the TCP link, ``socket://host:port``."""
-        if self._server is None:
+        if not self._tcp.listening:
             raise RuntimeError("screen host not started")
-        host, port = self._server.sockets[0].getsockname()[:2]
-        return f"socket://{host}:{port}"
+        return f"socket://{self._tcp.address}"
 
     @property
     def pty_path(self) -> str | None:
@@ -134,7 +126,7 @@ class ScreenHost:
             "image": asdict(image) if image is not None else None,
             "errors": [list(e) for e in fw.errors],
             "faults": {**fw.faults, "slow_s": self._slow_s},
-            "tcp_clients": len(self._tcp_writers),
+            "tcp_clients": self._tcp.clients,
         }
 
     def write_frame(self, path: str | None = None) -> dict[str, Any]:
@@ -170,17 +162,14 @@ class ScreenHost:
         elif name == "reboot":
             await asyncio.to_thread(fw.reboot, float(args.get("boot_s", 0.0)))
         elif name == "drop_link":
-            return {"dropped": self.drop_link()}
+            return {"dropped": await self.drop_link()}
         else:
             raise ValueError(f"unknown fault {name!r}; known: {', '.join(FAULTS)}")
         return {}
 
-    def drop_link(self) -> int:
-        """Close every TCP client connection (the pty cannot be unplugged); returns how many."""
-        writers = list(self._tcp_writers)
-        for w in writers:
-            w.transport.abort()
-        return len(writers)
+    async def drop_link(self) -> int:
+        """Cut every TCP client connection (the pty cannot be unplugged); returns how many."""
+        return await self._tcp.drop_connections(abort=True)
 
     async def clear_faults(self) -> None:
         self._slow_s = 0.0
@@ -228,10 +217,6 @@ class ScreenHost:
                         write(out)
 
     async def _serve_tcp(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        task = asyncio.current_task()
-        assert task is not None
-        self._tasks.add(task)
-        self._tcp_writers.add(writer)
         session = self.firmware.session()
         self._links[session] = writer.write
         try:
@@ -240,15 +225,8 @@ class ScreenHost:
                 if out and not writer.is_closing():
                     writer.write(out)
                     await writer.drain()
-        except (ConnectionError, asyncio.CancelledError):
-            pass
         finally:
             self._links.pop(session, None)
-            self._tcp_writers.discard(writer)
-            self._tasks.discard(task)
-            writer.close()
-            with contextlib.suppress(Exception):
-                await writer.wait_closed()
 
     def _open_pty(self) -> None:
         master, slave = os.openpty()

@@ -12,10 +12,8 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import json
-import signal
-import sys
 
+from cell.protocols.loopback import serve_until_signal
 from cell.protocols.pattern_screen import PAYLOAD_TIMEOUT_S
 from sim.screen.firmware import ScreenFirmware
 from sim.screen.host import ScreenHost
@@ -49,19 +47,10 @@ async def _serve(args: argparse.Namespace) -> int:
         pty=not args.no_pty,
         control_port=args.control_port,
     )
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, stop.set)
-    try:
-        await host.start()
-    except OSError as exc:
-        await host.close()
-        print(f"screen twin: cannot serve on {args.host}:{args.port}: {exc}", file=sys.stderr)
-        return 1
-    try:
-        print(json.dumps(host.addresses()), flush=True)
-        await stop.wait()
-    finally:
-        await host.close()
-    return 0
+    return await serve_until_signal(
+        host.start,
+        host.close,
+        host.addresses,
+        name="screen twin",
+        where=f"{args.host}:{args.port}",
+    )
