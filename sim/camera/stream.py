@@ -19,7 +19,6 @@ saturated. Construction does no I/O.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
 import logging
 from collections.abc import Callable, Mapping
@@ -32,6 +31,7 @@ import numpy as np
 from cell.clock import Clock, MonotonicClock
 from cell.hal import Camera, CameraSettings, DeviceError, Frame, SettingRefused
 from cell.protocols import camera_stream as P
+from cell.protocols.loopback import LoopbackServer
 from sim.camera.http_wire import jsonable as _jsonable
 from sim.camera.http_wire import read_request as _read_request
 from sim.camera.http_wire import respond as _respond
@@ -142,10 +142,9 @@ class CameraStreamServer:
         self.jpeg_quality = jpeg_quality
         self.chroma = chroma
         self._host = host
-        self._port = port
+        self._http = LoopbackServer(self._serve, host, port)
         self._control_port = control_port
         self._extra = dict(extra_handlers or {})
-        self._server: asyncio.Server | None = None
         self._control: ControlServer | None = None
         self._tasks: set[asyncio.Task[Any]] = set()
         self._clients: set[_Client] = set()
@@ -162,31 +161,17 @@ class CameraStreamServer:
 
     async def start(self) -> None:
         await self.camera.connect()
-        await self._listen()
+        await self._http.start()
         if self._control_port is not None:
             self._control = ControlServer(self.handlers(), self._host, self._control_port)
             await self._control.start()
         self._spawn(self._produce(), "camera-stream-produce")
 
-    async def _listen(self) -> None:
-        self._server = await asyncio.start_server(self._serve, self._host, self._port)
-        self._port = self._server.sockets[0].getsockname()[1]  # keep it across a dropped link
-
-    async def _unlisten(self) -> None:
-        server, self._server = self._server, None
-        if server is not None:
-            server.close()
-        for c in list(self._clients):
-            c.writer.transport.abort()
-        if server is not None:
-            with contextlib.suppress(Exception):
-                await server.wait_closed()
-
     async def close(self) -> None:
         if self._control is not None:
             await self._control.close()
             self._control = None
-        await self._unlisten()
+        await self._http.close(abort=True)
         for t in list(self._tasks):
             t.cancel()
         await asyncio.gather(*self._tasks, return_exceptions=True)
@@ -194,14 +179,14 @@ class CameraStreamServer:
 
     @property
     def url(self) -> str:
-        return f"http://{self._host}:{self._port}{P.STREAM_PATH}"
+        return f"http://{self._host}:{self._http.port}{P.STREAM_PATH}"
 
     def addresses(self) -> dict[str, Any]:
         """The first line ``cell twin camera`` prints."""
         return {
             "twin": "camera",
             "url": self.url,
-            "settings": f"http://{self._host}:{self._port}{P.SETTINGS_PATH}",
+            "settings": f"http://{self._host}:{self._http.port}{P.SETTINGS_PATH}",
             "control": self._control.address if self._control is not None else None,
             "sensor_size_px": list(self.camera.sensor_size_px),
             "fps": self.fps,
@@ -257,9 +242,6 @@ class CameraStreamServer:
     # --------------------------------------------------------------------------------- HTTP
 
     async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        task = asyncio.current_task()
-        assert task is not None
-        self._tasks.add(task)
         try:
             method, path, body = await asyncio.wait_for(_read_request(reader), 10.0)
             if path == P.STREAM_PATH and method == "GET":
@@ -268,15 +250,8 @@ class CameraStreamServer:
                 status, answer = await self._route(method, path, body)
                 _respond(writer, status, answer)
                 await writer.drain()
-        except (ConnectionError, TimeoutError, ValueError, asyncio.IncompleteReadError):
-            pass
-        except asyncio.CancelledError:
-            pass
-        finally:
-            self._tasks.discard(task)
-            writer.close()
-            with contextlib.suppress(Exception):
-                await writer.wait_closed()
+        except (TimeoutError, ValueError):
+            pass  # not HTTP, too slow to ask, or a bad request: the connection is closed
 
     async def _route(self, method: str, path: str, body: bytes) -> tuple[int, dict[str, Any]]:
         if path == P.TIME_PATH and method == "GET":
@@ -391,12 +366,12 @@ class CameraStreamServer:
             if not 0.0 <= down_s <= 60.0:
                 raise ValueError(f"down_s must be in 0..60, got {down_s}")
             dropped = len(self._clients)
-            await self._unlisten()
+            await self._http.close(abort=True)
             if down_s > 0:
                 self._down_until_s = self.clock.now_s() + down_s
                 self._spawn(self._relisten_after(down_s), "camera-stream-down")
             else:
-                await self._listen()
+                await self._http.start()
             return {"dropped": dropped, "down_s": down_s}
         else:
             self.faults[name] = True
@@ -404,7 +379,7 @@ class CameraStreamServer:
 
     async def _relisten_after(self, down_s: float) -> None:
         await self.clock.sleep(down_s)
-        await self._listen()
+        await self._http.start()
 
     async def clear_faults(self) -> None:
         self.faults.clear()
@@ -415,7 +390,7 @@ class CameraStreamServer:
     def status(self) -> dict[str, Any]:
         return {
             "url": self.url,
-            "listening": self._server is not None,
+            "listening": self._http.listening,
             "clients": len(self._clients),
             "frames_sent": self.frames_sent,
             "last_sequence": self.last.stamp.sequence if self.last is not None else None,

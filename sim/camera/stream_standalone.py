@@ -14,11 +14,9 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import json
-import signal
-import sys
 from typing import Any
 
+from cell.protocols.loopback import serve_until_signal
 from sim.camera.quality import PRESETS
 from sim.camera.scene import MATERIALS
 
@@ -103,23 +101,19 @@ def run(args: argparse.Namespace) -> int:
 
 async def _serve(args: argparse.Namespace) -> int:
     server = build(args)
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, stop.set)
-    try:
-        try:
-            await server.start()
-        except OSError as exc:
-            print(f"camera twin: cannot serve on {args.host}:{args.port}: {exc}", file=sys.stderr)
-            return 1
-        print(json.dumps(server.addresses()), flush=True)
-        await stop.wait()
-    finally:
+
+    async def close() -> None:
         await server.close()
         for source in server.sources:
             closer = getattr(source, "close", None)
             if closer is not None:
                 with contextlib.suppress(Exception):
                     await closer()
-    return 0
+
+    return await serve_until_signal(
+        server.start,
+        close,
+        server.addresses,
+        name="camera twin",
+        where=f"{args.host}:{args.port}",
+    )
