@@ -11,12 +11,9 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
-import json
-import signal
-import sys
 
 from cell.clock import AcceleratedClock
+from cell.protocols.loopback import serve_until_signal
 from sim.control import ControlServer
 
 from .line import Line, LineConfig
@@ -59,21 +56,20 @@ async def _serve(args: argparse.Namespace) -> int:
     else:
         line.feed_endless(args.recipe_id)
     twin = PlcTwin(line, host=args.host, port=args.port, clock=clock, scan_s=args.scan_s)
-    control = ControlServer(twin.control_handlers(), host="127.0.0.1", port=args.control_port)
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, stop.set)
-    try:
+    control = ControlServer(twin.control_handlers(), port=args.control_port)
+
+    async def start() -> None:
         await twin.start()
         await control.start()
-        print(json.dumps({"twin": "plc", "address": twin.address, "control": control.address}))
-        sys.stdout.flush()
-        await stop.wait()
-    finally:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            with contextlib.suppress(Exception):
-                loop.remove_signal_handler(sig)
+
+    async def close() -> None:
         await control.close()
         await twin.close()
-    return 0
+
+    return await serve_until_signal(
+        start,
+        close,
+        lambda: {"twin": "plc", "address": twin.address, "control": control.address},
+        name="plc twin",
+        where=f"{args.host}:{args.port}",
+    )
