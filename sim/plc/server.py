@@ -118,7 +118,10 @@ class PlcTwin:
         server = ModbusTcpServer(
             device, address=(self._host, self._port), trace_packet=self._trace_packet
         )
-        await server.serve_forever(background=True)
+        try:
+            await server.serve_forever(background=True)
+        except RuntimeError as exc:  # pymodbus' word for a bind that failed
+            raise OSError(f"Modbus TCP cannot listen on {self._host}:{self._port}: {exc}") from exc
         self._server = server
         self.line.scan(self._clock.now_s())
         self._scan_task = asyncio.create_task(self._scan_loop(), name="plc twin scan")
