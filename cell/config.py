@@ -6,7 +6,7 @@ names the offending field in every error, before anything connects or moves.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -58,6 +58,22 @@ class CellConfig:
     cell: CellSettings
     devices: dict[str, DeviceConfig]
     recipes_dir: Path
+    # The recipe files the cell runs (``recipes:``); empty = every *.yaml in recipes_dir.
+    recipes: tuple[Path, ...] = ()
+    # The cell's one data folder: results store, golden sets (``data_dir:``, ``--data DIR``).
+    data_dir: Path = Path("runs/cell")
+
+    def with_data_dir(self, data_dir: str | Path | None) -> CellConfig:
+        """The same cell with its data folder moved (``--data DIR``); None keeps it."""
+        return self if data_dir is None else replace(self, data_dir=Path(data_dir))
+
+    def device(self, name: str) -> DeviceConfig:
+        return self.devices[name]
+
+    def is_simulated(self, name: str) -> bool:
+        """Whether a device is served by a twin (spawned, or the in-process camera twin)."""
+        dev = self.devices[name]
+        return dev.twin.spawn or dev.backend == "sim"
 
 
 def _fail(source: str, where: str, msg: str) -> ConfigError:
@@ -76,7 +92,7 @@ def parse(data: Any, source: str = "<config>", base_dir: Path | None = None) -> 
     """Validate a config mapping (as loaded from YAML)."""
     if not isinstance(data, dict):
         raise _fail(source, "top level", "expected a mapping with 'cell' and 'devices'")
-    unknown = set(data) - {"cell", "devices", "recipes_dir"}
+    unknown = set(data) - {"cell", "devices", "recipes_dir", "recipes", "data_dir"}
     if unknown:
         raise _fail(source, "top level", f"unknown keys {sorted(unknown)}")
 
@@ -118,17 +134,49 @@ def parse(data: Any, source: str = "<config>", base_dir: Path | None = None) -> 
     if extra:
         raise _fail(source, "devices", f"unknown devices {sorted(extra)}; known: {DEVICES}")
 
-    recipes = Path(str(data.get("recipes_dir", "recipes")))
-    if not recipes.is_absolute() and base_dir is not None:
-        recipes = base_dir / recipes
-    return CellConfig(source=source, cell=cell, devices=devices, recipes_dir=recipes)
+    recipes = _path(data.get("recipes_dir", "recipes"), base_dir)
+    files_raw = data.get("recipes", []) or []
+    if not isinstance(files_raw, list) or not all(isinstance(f, str) for f in files_raw):
+        raise _fail(source, "recipes", "expected a list of recipe file paths")
+    files = tuple(_path(f, base_dir) for f in files_raw)
+    for f in files:
+        if not f.is_file():
+            raise _fail(source, "recipes", f"no recipe file {f}")
+    data_dir = Path(str(data.get("data_dir", f"runs/{cell.name}")))
+    return CellConfig(
+        source=source,
+        cell=cell,
+        devices=devices,
+        recipes_dir=recipes,
+        recipes=files,
+        data_dir=data_dir,
+    )
+
+
+def _path(value: Any, base_dir: Path | None) -> Path:
+    """A path from the config: absolute as it is; relative, the first that exists beside the
+    config file, from the current folder, or in the repository (the built-in configs live in
+    cell/data/ and name repository paths such as recipes/)."""
+    p = Path(str(value))
+    if p.is_absolute():
+        return p
+    for base in (base_dir, Path.cwd(), REPOSITORY):
+        if base is not None and (base / p).exists():
+            return base / p
+    return p
+
+
+BUILT_IN = ("sim-cell", "backbone-cell", "real-cell.example")
+REPOSITORY = Path(__file__).resolve().parents[1]
 
 
 def load(path: str | Path | None = None) -> CellConfig:
-    """Load a config file; ``None`` loads the built-in all-simulated cell."""
-    if path is None:
-        text = resources.files("cell").joinpath("data/sim-cell.yaml").read_text()
-        source, base = "sim-cell.yaml (built in)", Path.cwd()
+    """Load a config file; ``None`` loads the built-in all-simulated cell, and a built-in name
+    (sim-cell, backbone-cell, real-cell.example) that config from cell/data/."""
+    if path is None or str(path) in BUILT_IN:
+        name = f"{path or 'sim-cell'}.yaml"
+        text = resources.files("cell").joinpath(f"data/{name}").read_text()
+        source, base = f"{name} (built in)", None
     else:
         p = Path(path)
         try:

@@ -1,5 +1,5 @@
 """The whole controller against the PLC and screen twins as separate processes, through the real
-pymodbus and pyserial drivers (the same wiring as ``cell demo``)."""
+pymodbus and pyserial drivers (the backbone-cell config: the same wiring as ``cell demo``)."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ def slow_recipes(tmp_path: Path, settle_s: float) -> Path:
 
 
 def sim_config(recipes: Path) -> config.CellConfig:
-    cfg = config.load(None)
+    cfg = config.load("backbone-cell")
     return config.CellConfig(cfg.source, cfg.cell, cfg.devices, recipes)
 
 

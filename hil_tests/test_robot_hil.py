@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sim.robot import kinematics as kin
+from cell.geometry import kinematics as kin
+from cell.geometry.layout import DEFAULT_LAYOUT
 from sim.robot.collision import CollisionChecker
-from sim.robot.layout import DEFAULT_LAYOUT
 
 rtde_control = pytest.importorskip("rtde_control")
 rtde_receive = pytest.importorskip("rtde_receive")

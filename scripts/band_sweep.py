@@ -57,7 +57,7 @@ def variant(spec: str, th: ThresholdModel, st: cmp.CompareSettings):
 def judge_run(run: Path, rec, variants: dict) -> None:
     """Print the table of one run."""
     t0 = time.time()
-    gs = golden.load(rec, run / "golden")
+    gs = golden.load(rec, golden.directory_of_run(run, rec))
     if gs is None:
         raise SystemExit(f"band_sweep: no golden data for {rec.name} in {run / 'golden'}")
     truth = shift_store.truth(run)

@@ -22,7 +22,7 @@ which defects a shift found. Defects are rendered up to --per-render at a time, 
 SPACING_MM apart so each blob is attributed to one defect.
 
 OUT.json holds the confirmed faces; a recipe names it as plan.audit.faces and
-cell.compose_shift.covered_faces then keeps only those (docs/shift.md).
+cell.planning.coverage.covered_faces then keeps only those (docs/shift.md).
 """
 
 from __future__ import annotations
@@ -37,21 +37,16 @@ from typing import Any
 import numpy as np
 from defect_signal import nominal_renders
 
-from cell.compose_shift import (
-    DEFECT_KINDS,
-    covered_faces,
-    locator,
-    mesh_path,
-    place_on_face,
-    rig_for,
-    tcp_pose_fn,
-)
+from cell.compose.shift_world import DEFECT_KINDS
+from cell.geometry.cell_model import locator, tcp_pose_fn
+from cell.geometry.layout import DEFAULT_LAYOUT
+from cell.planning.coverage import covered_faces, place_on_face
 from cell.planning.parts import load_mesh
+from cell.planning.rig import mesh_path, rig_for
 from cell.recipe import golden
 from cell.recipe.schema import load_recipe
 from cell.vision import compare as cmp
 from sim.camera.mesh_scene import Intrinsics
-from sim.robot.layout import DEFAULT_LAYOUT
 
 MATCH_MM = 1.5
 SPACING_MM = 4.0
@@ -113,9 +108,9 @@ def main(argv: list[str]) -> int:
     size = float(opts.get("size-mm", 0.45))
     per = int(opts.get("per-render", 64))
     n_rounds = int(opts.get("rounds", 3))
-    gs = golden.load(rec, run / "golden")
+    gs = golden.load(rec, golden.directory_of_run(run, rec))
     if gs is None:
-        raise SystemExit(f"coverage_audit: no golden data in {run / 'golden'}")
+        raise SystemExit(f"coverage_audit: no golden data in {golden.directory_of_run(run, rec)}")
     mesh = load_mesh(mesh_path(rec))
     planner = covered_faces(rec, audited=False)
     rounds: list[dict[str, Any]] = []
@@ -147,12 +142,12 @@ def main(argv: list[str]) -> int:
         faces = confirmed
     areas = np.asarray(mesh.area_faces)
     golden_digest = hashlib.sha256()
-    for m in sorted((run / "golden").glob("capture-*.npz")):
+    for m in sorted(golden.directory_of_run(run, rec).glob("capture-*.npz")):
         golden_digest.update(m.read_bytes())
     result = {
         "tool": "scripts/coverage_audit.py",
         "recipe": f"{rec.name} v{rec.version}",
-        "golden": str(run / "golden"),
+        "golden": str(golden.directory_of_run(run, rec)),
         "golden_sha256_16": golden_digest.hexdigest()[:16],
         "seed": seed,
         "size_mm": size,

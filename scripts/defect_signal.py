@@ -20,16 +20,18 @@ from typing import Any
 import numpy as np
 import shift_store
 
-from cell.compose_shift import World, rig_for, tcp_pose_fn
+from cell.compose.shift_world import World
+from cell.geometry.cell_model import tcp_pose_fn
+from cell.geometry.layout import DEFAULT_LAYOUT
 from cell.hal import CameraSettings
 from cell.inspection import screen_pattern
 from cell.patterns import render_pattern
+from cell.planning.rig import rig_for
 from cell.recipe.plan import shifted
 from cell.recipe.schema import Recipe, load_recipe
 from sim.camera.mesh_scene import Intrinsics
 from sim.camera.twin import SimCamera
 from sim.camera.twin_wiring import make_renderer, tcp_in_part_mm, view_from_framebuffer
-from sim.robot.layout import DEFAULT_LAYOUT
 
 
 def _views(rec: Recipe, last: np.ndarray, throw: float) -> list[Any]:

@@ -70,7 +70,7 @@ def main(argv: list[str]) -> int:
     rec = load_recipe(
         recipe_arg.split("=", 1)[1] if recipe_arg else "recipes/emblem-interlaced-xy.yaml"
     )
-    gs = golden.load(rec, run / "golden")
+    gs = golden.load(rec, golden.directory_of_run(run, rec))
     if gs is None:
         raise SystemExit(f"escape_audit: no golden data in {run / 'golden'}")
     settings = golden.compare_settings_of(rec)

@@ -20,13 +20,15 @@ from pathlib import Path
 import numpy as np
 import shift_store
 
-from cell.compose_shift import World, rig_for, tcp_pose_fn
+from cell.compose.shift_world import World
+from cell.geometry.cell_model import tcp_pose_fn
+from cell.geometry.layout import DEFAULT_LAYOUT
 from cell.hal import CameraSettings
+from cell.planning.rig import rig_for
 from cell.recipe.schema import load_recipe
 from sim.camera.mesh_scene import Intrinsics
 from sim.camera.twin import SimCamera
 from sim.camera.twin_wiring import make_renderer, tcp_in_part_mm, view_from_framebuffer
-from sim.robot.layout import DEFAULT_LAYOUT
 
 ROLLS = [(0, 0), (0, 3), (3, 0), (3, 3), (0, 7), (7, 7)]
 

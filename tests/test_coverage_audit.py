@@ -10,8 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cell.compose_shift import covered_faces, mesh_path
+from cell.planning.coverage import covered_faces
 from cell.planning.parts import load_mesh
+from cell.planning.rig import mesh_path
 from cell.recipe.schema import load_recipe
 
 ROOT = Path(__file__).resolve().parents[1]

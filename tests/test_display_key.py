@@ -2,7 +2,7 @@
 
 from dataclasses import asdict
 
-from cell.compose_shift import display_key
+from cell.compose.sim_camera import display_key
 from cell.hal import DisplayState, PatternSpec
 
 

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.robot import kinematics as kin
+from cell.geometry import kinematics as kin
+from cell.geometry.layout import DEFAULT_LAYOUT, HOME_Q
+from cell.geometry.viewpoints import capture_pose
 from sim.robot.collision import CollisionChecker
-from sim.robot.controller import HOME_Q
-from sim.robot.layout import DEFAULT_LAYOUT
-from sim.robot.viewpoints import capture_pose
 
 
 @pytest.fixture(scope="module")

@@ -13,11 +13,11 @@ import pytest_asyncio
 
 from cell.clock import ManualClock
 from cell.compose import TwinProcess
+from cell.geometry import kinematics as kin
+from cell.geometry.layout import DEFAULT_LAYOUT
 from cell.hal import DeviceError, ProtectiveStop, Robot
 from drivers.ur_robot import UrRobot
-from sim.robot import kinematics as kin
 from sim.robot.inprocess import SimRobot
-from sim.robot.layout import DEFAULT_LAYOUT
 
 HOST = "127.0.0.21"
 UNLOCK_DELAY_S = 1.0

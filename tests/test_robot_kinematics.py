@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.robot import kinematics as kin
+from cell.geometry import kinematics as kin
+from cell.geometry.layout import DEFAULT_LAYOUT
 from sim.robot.collision import CollisionChecker
-from sim.robot.layout import DEFAULT_LAYOUT
 
 TCP = DEFAULT_LAYOUT.tcp_offset
 

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from cell.clock import ManualClock
+from cell.geometry import kinematics as kin
+from cell.geometry.layout import DEFAULT_LAYOUT
 from cell.hal import ProtectiveStop
-from sim.robot import kinematics as kin
 from sim.robot.collision import CollisionChecker
 from sim.robot.controller import HOME_Q, UrControllerSim
 from sim.robot.inprocess import SimRobot
-from sim.robot.layout import DEFAULT_LAYOUT
 from sim.robot.motion import MotionError, Planner, Trapezoid, movej_time_s
 
 TCP = DEFAULT_LAYOUT.tcp_offset

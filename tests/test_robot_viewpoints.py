@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.robot import kinematics as kin
-from sim.robot.layout import DEFAULT_LAYOUT
-from sim.robot.viewpoints import capture_pose, viewing_angle_deg
+from cell.geometry import kinematics as kin
+from cell.geometry.layout import DEFAULT_LAYOUT
+from cell.geometry.viewpoints import capture_pose, viewing_angle_deg
 
 CENTRE = np.asarray(DEFAULT_LAYOUT.part_centre_base_m)
 
@@ -42,7 +42,7 @@ def test_viewpoint_geometry_does_not_need_mujoco() -> None:
     import subprocess
     import sys
 
-    code = "import sys, sim.robot.viewpoints; sys.exit('mujoco' in sys.modules)"
+    code = "import sys, cell.geometry.viewpoints; sys.exit('mujoco' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 

@@ -24,7 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "demo", help="the backbone alone: PLC and screen twins, handshake", description=__doc__
     )
     p.add_argument("--parts", type=int, default=3, help="parts the PLC twin feeds (default 3)")
-    p.add_argument("--config", default=None, help="cell config YAML (default: built-in sim cell)")
+    p.add_argument(
+        "--config", default="backbone-cell", help="cell config (default: built-in backbone-cell)"
+    )
     p.add_argument("--recipe-id", type=int, default=1, help="recipe id the PLC requests")
     p.add_argument("--timeout-s", type=float, default=300.0, help="give up after this long")
     p.set_defaults(func=run)
@@ -51,6 +53,7 @@ async def _demo(cfg: config.CellConfig, parts: int, recipe_id: int, timeout_s: f
     t0 = time.monotonic()
     twin_args = {"plc": ("--parts", str(parts), "--recipe-id", str(recipe_id))}
     cell = await compose.build_cell(cfg, twin_args=twin_args, auto_start=True)
+    assert cell.controller is not None
     plc_control = str(cell.twins["plc"].info["control"])
     print(f"cell demo: twins {json.dumps({n: t.info for n, t in cell.twins.items()})}", flush=True)
     runner = asyncio.create_task(cell.controller.run(), name="controller")

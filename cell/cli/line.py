@@ -9,7 +9,7 @@ import json
 import sys
 from pathlib import Path
 
-from cell.compose_shift import ShiftOptions
+from cell.compose.shift_world import ShiftOptions
 
 DEFAULT_RECIPE = "recipes/emblem-interlaced-xy.yaml"
 
@@ -68,11 +68,22 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="half-width of the tolerance teach box in placement sigmas (default 3)",
     )
     p.add_argument("--no-images", action="store_true", help="do not keep capture PNGs in the store")
+    p.add_argument("--config", default=None, help="the cell's config (default: built-in sim-cell)")
+    p.add_argument(
+        "--data",
+        default=None,
+        help="the cell's data folder: store, golden sets, report (default: --out)",
+    )
+    p.add_argument(
+        "--reteach",
+        action="store_true",
+        help="teach again even where the data folder holds a matching golden set",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from cell.shift_runner import run_shift
+    from cell.compose.shift import run_shift
 
     if (
         args.parts < 1
@@ -99,7 +110,7 @@ def options(args: argparse.Namespace) -> ShiftOptions:
     """The shift's options from the command line (every flag reaches the shift)."""
     return ShiftOptions(
         recipe=Path(args.recipe),
-        out=Path(args.out),
+        out=Path(args.data or args.out),
         parts=args.parts,
         seed=args.seed,
         good_fraction=args.good_fraction,
@@ -113,4 +124,6 @@ def options(args: argparse.Namespace) -> ShiftOptions:
         teach_design=args.teach_design,
         teach_span=args.teach_span,
         save_images=not args.no_images,
+        config=None if args.config is None else Path(args.config),
+        reuse_golden=not args.reteach,
     )

@@ -1,14 +1,20 @@
-# The all-simulated cell: every device's twin runs as its own process on 127.0.0.1 and the real
-# drivers talk to it over the real wire (Modbus TCP, serial over socket://). `cell demo` uses this.
+# The all-simulated cell: the PLC, the screen and the robot twins run as their own processes on
+# loopback and the real drivers talk to them over the real wire (Modbus TCP, serial over
+# socket://, ur-rtde's RTDE/script/dashboard ports); the camera twin renders in this process
+# from the robot's actual pose under the screen's actual framebuffer, seeing whatever part the
+# PLC twin has at its station. `cell run --config cell/data/sim-cell.yaml --start` inspects.
 cell:
   name: sim-cell
   scan_period_s: 0.05
   heartbeat_period_s: 0.5
-  result_ack_timeout_s: 10
-  cycle_timeout_s: 120
+  result_ack_timeout_s: 30
+  cycle_timeout_s: 600
   plc_heartbeat_timeout_s: 3
 
-recipes_dir: recipes
+# The recipes this cell runs (the PLC asks for one by its id).
+recipes: [recipes/emblem-interlaced-xy.yaml]
+# Results store and golden sets (override with --data DIR).
+data_dir: runs/sim-cell
 
 devices:
   plc:
@@ -16,13 +22,24 @@ devices:
     host: 127.0.0.1
     port: 0            # 0: use the address the spawned twin prints
     timeout_s: 1.0
-    twin: {spawn: true}
+    twin: {spawn: true, args: [--recipe-id, "13998", --index-s, "1.0"]}
   screen:
     backend: serial
     url: ""            # empty: use the socket:// URL the spawned twin prints
     timeout_s: 1.0
-    twin: {spawn: true}
-  camera:
-    backend: none      # the camera twin comes with its own issue
+    twin: {spawn: true, args: [--no-pty]}
   robot:
-    backend: none      # the robot twin comes with its own issue
+    backend: ur-rtde
+    host: 127.0.0.61   # ur-rtde's ports are fixed: the twin serves them on its own address
+    twin: {spawn: true, args: [--speed, "8"]}
+  camera:
+    backend: sim       # the camera twin in this process (lossless frames)
+    width_px: 2448
+    height_px: 2048
+    focal_px: 4500     # 15 px/mm at the 300 mm standoff
+    throw: 1.875       # the projector's throw ratio
+    engine: gl
+    quality: draft
+    seed: 1
+    jitter_mm: 0.05    # the fixture's placement tolerance (1 sigma)
+    jitter_deg: 0.05

@@ -6,7 +6,7 @@ part frame's origin looking at it, with a constant focal length chosen so that t
 origin, perpendicular to the optical axis, is the recipe's ``px_per_mm``:
 ``focal_px = px_per_mm * standoff_mm``; the principal point is the sensor centre; pixel (i, j)
 has its centre at (i + 0.5, j + 0.5). The camera frame is x right, y down the image, z forward
-(the TCP frame of :class:`sim.robot.layout.CellLayout`). A face at depth z along the axis is seen
+(the TCP frame of :class:`cell.geometry.layout.CellLayout`). A face at depth z along the axis is seen
 at ``focal_px / z`` px/mm: the "scale the camera reaches on that face" looked up in the study.
 
 Lighting: the projector rides on the same tool at ``projector_offset_mm`` in the camera frame,

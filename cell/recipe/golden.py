@@ -39,9 +39,23 @@ class GoldenSet:
     def version(self) -> str:
         return str(self.manifest["version"])
 
-    def problems_for(self, recipe: Recipe) -> list[str]:
+    def problems_for(self, recipe: Recipe, context: dict[str, Any] | None = None) -> list[str]:
+        """Why this golden set cannot judge ``recipe`` on a cell whose teach ``context`` (the
+        recipe file's hash, the camera and its renderer; :func:`teach_context`) is given."""
         m = self.manifest
         out: list[str] = []
+        if context is not None:
+            taught = m.get("context") or {}
+            changed = sorted(
+                k for k in set(context) | set(taught) if context.get(k) != taught.get(k)
+            )
+            if changed:
+                was = ", ".join(f"{k}={taught.get(k)!r}" for k in changed)
+                now = ", ".join(f"{k}={context.get(k)!r}" for k in changed)
+                out.append(
+                    f"golden data at {self.directory} is stale (taught with {was}; the cell now "
+                    f"has {now}): reteach with `cell teach --recipe {recipe.name}`"
+                )
         if m.get("recipe_id") != recipe.id or m.get("recipe_version") != recipe.version:
             out.append(
                 f"golden data at {self.directory} was taught for recipe {m.get('recipe_id')} "
@@ -82,7 +96,30 @@ def teach_capture(images: list[np.ndarray], thresholds: ThresholdModel) -> Varia
     return teach(aligned, thresholds)
 
 
-def save(recipe: Recipe, models: list[VariationModel], directory: Path | None = None) -> GoldenSet:
+def recipe_hash(recipe: Recipe) -> str:
+    """A short hash of the recipe file as written (any edit makes golden data stale)."""
+    if recipe.source is None or not recipe.source.exists():
+        return f"{recipe.name}-v{recipe.version}"
+    return hashlib.sha256(recipe.source.read_bytes()).hexdigest()[:12]
+
+
+def directory_in(data_dir: Path, recipe: Recipe) -> Path:
+    """Where a cell keeps a recipe's golden set: ``DATA/golden/NAME-vVERSION``."""
+    return Path(data_dir) / "golden" / f"{recipe.name}-v{recipe.version}"
+
+
+def teach_context(recipe: Recipe, camera: dict[str, Any]) -> dict[str, Any]:
+    """What golden data is valid for: the recipe file, and the camera (its identity, renderer
+    version and settings, as the composition root describes it)."""
+    return {"recipe_hash": recipe_hash(recipe), **{f"camera.{k}": v for k, v in camera.items()}}
+
+
+def save(
+    recipe: Recipe,
+    models: list[VariationModel],
+    directory: Path | None = None,
+    context: dict[str, Any] | None = None,
+) -> GoldenSet:
     d = directory or recipe.golden_dir()
     d.mkdir(parents=True, exist_ok=True)
     digest = hashlib.sha256()
@@ -106,6 +143,7 @@ def save(recipe: Recipe, models: list[VariationModel], directory: Path | None = 
         "recipe_version": recipe.version,
         "version": digest.hexdigest()[:12],
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "context": context or {},
         "captures": entries,
     }
     tmp = d / "manifest.json.tmp"
@@ -123,3 +161,10 @@ def load(recipe: Recipe, directory: Path | None = None) -> GoldenSet | None:
     manifest = json.loads(path.read_text())
     models = tuple(VariationModel.load(d / c["file"]) for c in manifest["captures"])
     return GoldenSet(d, manifest, models)
+
+
+def directory_of_run(run: Path, recipe: Recipe) -> Path:
+    """A shift's golden folder: ``RUN/golden/NAME-vVERSION`` (the cell's data folder layout),
+    or ``RUN/golden`` for shifts written before the one-cell layout."""
+    d = directory_in(run, recipe)
+    return d if (d / "manifest.json").exists() else Path(run) / "golden"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +29,7 @@ from cell.recipe.plan import (
     compile_plan,
     dry_run,
 )
+from cell.recipe.schema import Recipe
 from cell.results.store import ResultStore
 from cell.status import Verdict
 
@@ -55,9 +57,10 @@ class RecipeInspector:
         reach: Reach | None = None,
         save_images: bool = True,
         joints_for: JointsFor | None = None,
-        golden_dir: Path | None = None,
+        golden_dir: Path | Callable[[Recipe], Path] | None = None,
         retract: Retract | None = None,
         path: PathCheck | None = None,
+        golden_context: Callable[[Recipe], dict[str, Any]] | None = None,
     ) -> None:
         self.engine = engine
         self.recipes = recipes
@@ -69,8 +72,10 @@ class RecipeInspector:
             recipe = recipes.get(rid)
             assert recipe is not None
             plan = compile_plan(recipe, pose_for, projector_px_per_mm, joints_for, retract)
-            golden = golden_mod.load(recipe, golden_dir)
-            problems = dry_run(plan, limits, reach, golden, path)
+            where = golden_dir(recipe) if callable(golden_dir) else golden_dir
+            golden = golden_mod.load(recipe, where)
+            context = golden_context(recipe) if golden_context is not None else None
+            problems = dry_run(plan, limits, reach, golden, path, context, where)
             if problems:
                 log.warning("recipe %s refused: %s", recipe.name, "; ".join(problems))
             self._ready[rid] = _Ready(plan, golden, problems)

@@ -13,6 +13,8 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
 
 from cell.hal import CameraSettings, Joints, PatternSpec, Pose, Roi
 from cell.inspection import screen_pattern
@@ -158,6 +160,8 @@ def dry_run(
     reach: Reach | None,
     golden: GoldenSet | None,
     path: PathCheck | None = None,
+    golden_context: dict[str, Any] | None = None,
+    golden_dir: Path | None = None,
 ) -> list[str]:
     """Every problem that would stop this plan, checked with no device; empty when it can run.
     With ``path``, every move between known configurations too, including the retract back to
@@ -185,9 +189,12 @@ def dry_run(
                     f"{limits.sensor_height_px} sensor"
                 )
     if golden is None:
-        problems.append(f"no golden data at {plan.recipe.golden_dir()}: run `cell teach` first")
+        at: Path = golden_dir or plan.recipe.golden_dir()
+        problems.append(
+            f"no golden data at {at}: run `cell teach --recipe {plan.recipe.name}` first"
+        )
     else:
-        problems += golden.problems_for(plan.recipe)
+        problems += golden.problems_for(plan.recipe, golden_context)
     return problems
 
 

@@ -4,10 +4,12 @@ under what the screen actually shows, at the moment of the trigger.
 It implements :class:`cell.hal.Camera`. The composition root hands it
 - a **pose source**: an async callable returning the camera's pose (4x4, mm) in the part frame,
   wired to the robot twin's *actual* TCP pose (the TCP is the camera's optical centre, see
-  sim/robot/layout.py), so a robot error shows in the image;
+  cell/geometry/layout.py), so a robot error shows in the image;
 - a **pattern source**: an async callable returning a :class:`ProjectorView` (the projector's
   image as linear RGB, its brightness and display sequence), wired to the screen twin's actual
   framebuffer (:func:`view_from_framebuffer`);
+- optionally a **fixture**: an async callable naming the part now at the station (the PLC line
+  twin's, :class:`sim.camera.fixture.LineFixture`); a new part gets a new placement;
 - a clock (exposure start and end are on it; no bare sleep) and a seed (sensor noise and part
   placement jitter are reproducible from it).
 
@@ -25,7 +27,7 @@ import contextlib
 import hashlib
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Awaitable, Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, replace
 from typing import Any
@@ -41,6 +43,7 @@ from cell.hal import (
     Frame,
     SettingRefused,
 )
+from sim.camera.fixture import OnFixture
 from sim.camera.mesh_scene import Intrinsics, MeshDefect, MeshPart, MeshScene, Projector
 from sim.camera.quality import Quality
 from sim.camera.sensor import STUDY_EXPOSURE, Sensor
@@ -115,6 +118,7 @@ class SimCamera(DeviceBase):
         trigger_latency_s: float = 50e-6,
         placement_jitter_mm: float = 0.0,
         placement_jitter_deg: float = 0.0,
+        fixture: Callable[[], Awaitable[OnFixture]] | None = None,
         name: str = "sim-camera",
     ) -> None:
         if projector_offset is not None and projector_pose is not None:
@@ -154,6 +158,8 @@ class SimCamera(DeviceBase):
         self._last: Frame | None = None
         self._key_of: tuple[ProjectorView, str] | None = None
         self._connected = False
+        self._fixture = fixture
+        self._fixture_key: object = object()  # no part seen yet
 
     # ------------------------------------------------------------------------------ lifecycle
 
@@ -296,6 +302,8 @@ class SimCamera(DeviceBase):
             if "stale" in self.faults and self._last is not None:
                 return self._last  # the previous frame again: consumers must refuse it
             start_s = trigger_s + self.trigger_latency_s
+            if self._fixture is not None:
+                await self._follow_fixture()
             pose = await self._pose_source()
             view = await self._pattern_source()
             scene = self.scene(pose, view)
@@ -333,6 +341,15 @@ class SimCamera(DeviceBase):
             )
             self._last = frame
             return frame
+
+    async def _follow_fixture(self) -> None:
+        """Put the part now at the station on the fixture (a new placement per part)."""
+        assert self._fixture is not None
+        on = await self._fixture()
+        if on.key != self._fixture_key:
+            self._fixture_key = on.key
+            self.set_part(on.part)
+            self.new_placement(on.placement)
 
     async def _render(self, scene: MeshScene) -> np.ndarray:
         renderer, executor = self._renderer, self._executor

@@ -1,4 +1,5 @@
-"""What the camera twin is wired to: the projector view, the robot's TCP pose in the part frame,
+"""What the camera twin is wired to (the frames and the projector mount are the cell's, in
+:mod:`cell.geometry.frames`; re-exported here): the projector view, the robot's TCP pose in the part frame,
 the projector's mount on the tool, the part's placement error, the renderer by name.
 
 Re-exported by :mod:`sim.camera.twin`; the composition root and the stream twin build a
@@ -8,28 +9,17 @@ Re-exported by :mod:`sim.camera.twin`; the composition root and the stream twin 
 from __future__ import annotations
 
 import math
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
+from cell.geometry.frames import DEFAULT_PROJECTOR_OFFSET, projector_offset, tcp_in_part_mm
 from sim.camera.mesh_scene import MeshScene
 from sim.camera.quality import Quality
 
-
-def _projector_offset(baseline_mm: float = 60.0, standoff_mm: float = 300.0) -> np.ndarray:
-    """Camera-to-projector pose: ``baseline_mm`` along the camera's +x, turned about the
-    camera's y so its axis meets the optical axis at ``standoff_mm``."""
-    a = math.atan2(baseline_mm, standoff_mm)
-    c, s = math.cos(a), math.sin(a)
-    off = np.eye(4)
-    off[:3, :3] = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
-    off[0, 3] = baseline_mm
-    return off
-
-
-DEFAULT_PROJECTOR_OFFSET = _projector_offset()
+__all__ = ["DEFAULT_PROJECTOR_OFFSET", "projector_offset", "tcp_in_part_mm"]
 
 
 @dataclass(frozen=True)
@@ -52,27 +42,6 @@ def view_from_framebuffer(
     if fb.ndim == 2:
         fb = np.repeat(fb[..., None], 3, axis=-1)
     return ProjectorView(fb.astype(np.float32) / 255.0, brightness_pct / 100.0, sequence, key)
-
-
-def tcp_in_part_mm(
-    tcp_pose_base: Sequence[float],
-    part_centre_base_m: Sequence[float],
-    part_yaw_rad: float = 0.0,
-) -> np.ndarray:
-    """The camera pose for a pose source: the robot's TCP pose (UR form: metres and a rotation
-    vector, base frame; the TCP is the camera's optical centre with OpenCV axes) as a 4x4 in
-    the part frame in millimetres. The part frame is the base frame turned by ``part_yaw_rad``
-    about z and moved to ``part_centre_base_m`` (sim/robot/layout.py)."""
-    from scipy.spatial.transform import Rotation
-
-    tcp = np.eye(4)
-    tcp[:3, :3] = Rotation.from_rotvec(np.asarray(tcp_pose_base[3:6], dtype=float)).as_matrix()
-    tcp[:3, 3] = np.asarray(tcp_pose_base[:3], dtype=float) * 1000.0
-    part = np.eye(4)
-    c, s = math.cos(part_yaw_rad), math.sin(part_yaw_rad)
-    part[:2, :2] = np.array([[c, -s], [s, c]])
-    part[:3, 3] = np.asarray(part_centre_base_m, dtype=float) * 1000.0
-    return np.linalg.inv(part) @ tcp
 
 
 PoseSource = Callable[[], Awaitable[np.ndarray]]

@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _reach(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from sim.robot.layout import DEFAULT_LAYOUT
+    from cell.geometry.layout import DEFAULT_LAYOUT
     from sim.robot.reach import reach_map, write_csv, write_png
 
     layout = DEFAULT_LAYOUT

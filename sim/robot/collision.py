@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.robot.kinematics import Vec
-from sim.robot.layout import DEFAULT_LAYOUT, CellLayout
+from cell.geometry.kinematics import Vec
+from cell.geometry.layout import DEFAULT_LAYOUT, CellLayout
 from sim.robot.model import load_model
 
 DEFAULT_MAX_STEP_RAD = 0.01

@@ -24,15 +24,13 @@ from typing import Any
 import numpy as np
 
 from cell.clock import Clock, MonotonicClock
-from sim.robot import kinematics as kin
+from cell.geometry import kinematics as kin
+from cell.geometry.kinematics import Vec
+from cell.geometry.layout import DEFAULT_LAYOUT, HOME_Q, CellLayout
 from sim.robot.collision import CollisionChecker
-from sim.robot.kinematics import Vec
-from sim.robot.layout import DEFAULT_LAYOUT, CellLayout
 from sim.robot.motion import Motion, Planner
 
 log = logging.getLogger(__name__)
-
-HOME_Q: tuple[float, ...] = (-np.pi / 2, -1.9, -1.6, -1.2, np.pi / 2, 0.0)
 
 
 class RobotMode(IntEnum):

@@ -15,6 +15,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from cell.clock import Clock, MonotonicClock
+from cell.geometry import kinematics as kin
+from cell.geometry.layout import DEFAULT_LAYOUT, CellLayout
 from cell.hal import (
     DeviceBase,
     DeviceDisconnected,
@@ -24,9 +26,7 @@ from cell.hal import (
     ProtectiveStop,
     RobotSafety,
 )
-from sim.robot import kinematics as kin
 from sim.robot.controller import HOME_Q, UNLOCK_TOO_EARLY
-from sim.robot.layout import DEFAULT_LAYOUT, CellLayout
 from sim.robot.motion import Motion, MotionError, Planner
 
 

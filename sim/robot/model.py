@@ -2,13 +2,13 @@
 
 Each DH link is a body whose frame is DH frame i-1 turned by its joint; the next body sits at
 ``Tz(d) Tx(a) Rx(alpha)``, so MuJoCo's forward kinematics is the DH chain exactly (a test checks
-it against :mod:`sim.robot.kinematics`). Links are capsules placed like the real arm's housings
+it against :mod:`cell.geometry.kinematics`). Links are capsules placed like the real arm's housings
 (the shoulder and elbow offsets along the joint axes that the DH table folds into ``d4``), enough
 for kinematics and collision; masses are the public link masses so dynamics is there when a test
 asks for it. The camera-and-projector tool is a box on the flange with a site ``tcp`` at the
 camera's optical centre. The table top is z = 0: any link below it collides.
 
-Everything about the cell comes from a :class:`~sim.robot.layout.CellLayout`.
+Everything about the cell comes from a :class:`~cell.geometry.layout.CellLayout`.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.robot.kinematics import ALPHA, JOINT_LIMITS_RAD, LINK_MASS_KG, A, D
-from sim.robot.layout import DEFAULT_LAYOUT, CellLayout
+from cell.geometry.kinematics import ALPHA, JOINT_LIMITS_RAD, LINK_MASS_KG, A, D
+from cell.geometry.layout import DEFAULT_LAYOUT, CellLayout
 
 if TYPE_CHECKING:
     import mujoco

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.robot import kinematics as kin
+from cell.geometry import kinematics as kin
+from cell.geometry.kinematics import Vec
 from sim.robot.collision import DEFAULT_MAX_STEP_RAD, CollisionChecker
-from sim.robot.kinematics import Vec
 
 
 class MotionError(Exception):

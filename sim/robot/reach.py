@@ -14,12 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.robot import kinematics as kin
+from cell.geometry import kinematics as kin
+from cell.geometry.layout import DEFAULT_LAYOUT, HOME_Q, CellLayout
+from cell.geometry.viewpoints import capture_pose, viewing_angle_deg
 from sim.robot.collision import CollisionChecker
-from sim.robot.controller import HOME_Q
-from sim.robot.layout import DEFAULT_LAYOUT, CellLayout
 from sim.robot.motion import movej_time_s
-from sim.robot.viewpoints import capture_pose, viewing_angle_deg
 
 
 @dataclass

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from cell.geometry.kinematics import matrix_to_pose
+from cell.geometry.layout import DEFAULT_LAYOUT, CellLayout
 from cell.hal import Pose
-from sim.robot.kinematics import matrix_to_pose
-from sim.robot.layout import DEFAULT_LAYOUT, CellLayout
 
 
 def _rx(a: float) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The cell layout: where the part sits, what the tool looks like, where its TCP is.
 
 This is the ONE place these numbers live. The MuJoCo model (:mod:`sim.robot.model`), the viewpoint
-formula (:mod:`sim.robot.viewpoints`), the planner and the recipe engine all read them from a
+formula (:mod:`cell.geometry.viewpoints`), the planner and the recipe engine all read them from a
 :class:`CellLayout`. Pure data: no MuJoCo import, so planners can use it cheaply.
 
 Frames (see docs/robot-twin.md):
@@ -16,6 +16,7 @@ Frames (see docs/robot-twin.md):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from cell.hal import Pose
@@ -55,3 +56,8 @@ class CellLayout:
 
 
 DEFAULT_LAYOUT = CellLayout()
+
+
+HOME_Q: tuple[float, ...] = (-math.pi / 2, -1.9, -1.6, -1.2, math.pi / 2, 0.0)
+"""The arm's home configuration [rad]: where it waits while the line exchanges the part and
+where every cycle starts (the robot twin powers up here)."""

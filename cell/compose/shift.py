@@ -1,0 +1,218 @@
+"""``cell line``: the cell of ``cell run`` plus a simulated line, then the shift's report.
+
+Part of the composition root. Steps: seed the shift's parts over the recipe's covered area,
+build the cell from its config (sim-cell.yaml by default: every device's twin behind its real
+wire) with the shift's folder as its data folder, teach the golden data on the same cell (or
+reuse a matching set), feed the seeded parts to the PLC twin, run the controller until the line
+has passed every part, and write the report. The camera twin sees whatever part the PLC twin has
+at its station (sim.camera.fixture), so the controller is exactly the one ``cell run`` runs.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from cell import config as config_mod
+from cell.compose.build import open_cell
+from cell.compose.shift_world import ShiftOptions, seed_manifest
+from cell.compose.teach import matching_golden, teach
+from cell.packml import Command
+from cell.planning.coverage import covered_faces
+from cell.protocols.jsonlines import request
+from cell.recipe.schema import load_recipe
+from cell.results.report import SeededDefect, ShiftPart, write_report
+from cell.results.store import ResultStore
+from cell.results.timing import headline, stage_timings, table
+from cell.status import CellStatus
+
+log = logging.getLogger(__name__)
+
+
+def line_config(opts: ShiftOptions) -> config_mod.CellConfig:
+    """The cell's config for a shift: its data folder is the shift's, its one recipe the
+    shift's, and the camera twin and robot twin take the shift's settings."""
+    cfg = config_mod.load(opts.config)
+    devices = dict(cfg.devices)
+    cam = devices["camera"]
+    if cam.backend == "sim":
+        options = {
+            **cam.options,
+            "seed": opts.seed,
+            "engine": opts.engine,
+            "quality": opts.quality,
+            "jitter_mm": opts.placement_jitter_mm,
+            "jitter_deg": opts.placement_jitter_deg,
+        }
+        devices["camera"] = replace(cam, options=options)
+    rob = devices["robot"]
+    if rob.twin.spawn:
+        devices["robot"] = replace(
+            rob,
+            options={**rob.options, "host": opts.robot_host},
+            twin=replace(rob.twin, args=(*rob.twin.args, "--speed", str(opts.robot_speed))),
+        )
+    return replace(cfg, devices=devices, recipes=(opts.recipe,), data_dir=opts.out)
+
+
+async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]:
+    t_start = time.monotonic()
+    out = opts.out
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = line_config(opts)
+    if not (cfg.devices["plc"].twin.spawn and cfg.devices["camera"].backend == "sim"):
+        raise config_mod.ConfigError(
+            f"{cfg.source}: cell line simulates the line: it needs the PLC's twin and the "
+            "camera twin (backend sim)"
+        )
+    recipe = load_recipe(opts.recipe)
+    faces = covered_faces(recipe)
+    manifest = seed_manifest(recipe, opts, faces)
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    plc_args = ("--parts", "0", "--index-s", "1.0", "--result-timeout-s", "900")
+    cell = await open_cell(cfg, twin_args={"plc": plc_args})
+    try:
+        recipe = cell.book.get(recipe.id) or recipe
+        golden = matching_golden(cell, recipe) if opts.reuse_golden else None
+        if golden is None:
+            span = opts.teach_span if opts.teach_design == "tolerance" else None
+            golden = await teach(cell, recipe, opts.teach, span=span, progress=progress)
+        else:
+            print(f"teach: reusing golden data {golden.version} at {golden.directory}", flush=True)
+        plc_control = cell.twin_control("plc")
+        assert plc_control is not None
+        inspector = cell.recipe_inspector(opts.save_images)
+        refused = inspector.problems()
+        if refused:
+            raise RuntimeError(f"recipe refused by its dry run: {refused}")
+        cell.attach(inspector, auto_start=True, cycle_timeout_s=600.0, result_ack_timeout_s=30.0)
+        assert cell.controller is not None and cell.store is not None
+        await request(plc_control, "feed", parts=manifest)
+        status = cell.status
+        controller = cell.controller
+        runner = asyncio.create_task(controller.run(), name="controller")
+        controller.request(Command.RESET, "cell line")
+        serials = {int(p["serial"]) for p in manifest}
+        done: list[dict[str, Any]] = []
+        bar = tqdm(total=opts.parts, desc="shift", unit="part", disable=not progress)
+        shown = 0
+        try:
+            while not runner.done():
+                log_parts = (await request(plc_control, "log"))["parts"]
+                done = [p for p in log_parts if p.get("bin") and int(p["serial"]) in serials]
+                if not progress:  # no terminal for a bar: one line per part instead
+                    for p in done[shown:]:
+                        r = next((r for r in status.history if r.serial == p["serial"]), None)
+                        verdict = r.verdict.value if r else "no result"
+                        print(f"part {p['serial']}: {verdict} -> {p['bin']}", flush=True)
+                bar.update(len(done) - shown)
+                shown = len(done)
+                if len(done) >= opts.parts:
+                    break
+                await asyncio.sleep(0.5)
+        finally:
+            bar.close()
+            controller.shutdown()
+            await asyncio.gather(runner, return_exceptions=True)
+            cell.store.close()
+            cell.store = None
+        reader = ResultStore(cfg.data_dir / "store")
+        reader.open_for_reading()
+        try:
+            timing = stage_timings(reader)
+        finally:
+            reader.close()
+        print(table(timing), flush=True)
+        seconds = time.monotonic() - t_start
+        from cell.planning.parts import load_mesh
+        from cell.planning.rig import mesh_path
+
+        mesh = load_mesh(mesh_path(recipe))
+        covered_mm2 = float(mesh.area_faces[faces].sum())
+        return _report(out, manifest, done, status, recipe, opts, seconds, timing, covered_mm2)
+    finally:
+        await cell.close()
+
+
+def _report(
+    out: Path,
+    manifest: list[dict[str, Any]],
+    done: list[dict[str, Any]],
+    status: CellStatus,
+    recipe: Any,
+    opts: ShiftOptions,
+    seconds: float,
+    timing: list[Any],
+    covered_mm2: float,
+) -> dict[str, Any]:
+    truth = {int(p["serial"]): p["truth"] for p in manifest}
+    results = {r.serial: r for r in status.history}
+    parts: list[ShiftPart] = []
+    for entry in done:
+        serial = int(entry["serial"])
+        r = results.get(serial)
+        seeded = [
+            SeededDefect(d["kind"], d["size_mm"], tuple(d["point_mm"]))
+            for d in truth.get(serial, {}).get("defects", [])
+        ]
+        reported = []
+        if r is not None:
+            for d in r.details.get("defect_list", []):
+                if d.get("x_mm") is not None:
+                    reported.append((d["x_mm"], d["y_mm"], d["z_mm"]))
+        parts.append(
+            ShiftPart(
+                serial,
+                seeded,
+                r.verdict.value if r else "none",
+                r.reason if r else "no result",
+                entry.get("bin"),
+                r.cycle_s if r else None,
+                reported,
+            )
+        )
+    meta = {
+        "recipe": f"{recipe.name} v{recipe.version}",
+        "parts": opts.parts,
+        "seed": opts.seed,
+        "quality": opts.quality,
+        "engine": opts.engine,
+        "teach": opts.teach,
+        "robot_speed": opts.robot_speed,
+        "seconds": round(seconds, 1),
+        # The area the defects were seeded over: what "detected in the covered area" covers.
+        "covered_mm2": round(covered_mm2, 1),
+        "coverage": (
+            f"audited ({recipe.extra['plan']['audit']['faces']})"
+            if recipe.extra.get("plan", {}).get("audit")
+            else "planner"
+        ),
+    }
+    path = write_report(parts, out, meta, [t.to_dict() for t in timing])
+    summary = json.loads((out / "summary.json").read_text())
+    return {
+        **{
+            k: summary[k]
+            for k in (
+                "parts",
+                "ok",
+                "nok",
+                "incomplete",
+                "detection_rate",
+                "false_reject_rate",
+                "mean_cycle_s",
+            )
+        },
+        "escapes": summary["escapes"],
+        **headline(timing),
+        "report": str(path),
+        "options": asdict(opts)
+        | {"recipe": str(opts.recipe), "out": str(opts.out), "config": str(opts.config)},
+    }
