@@ -18,11 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from cell.geometry.layout import DEFAULT_LAYOUT, CellLayout
 from cell.hal import DeviceDisconnected
 from sim.camera.mesh_scene import look_at
 from sim.camera.twin import ProjectorView, tcp_in_part_mm, view_from_framebuffer
 from sim.control import request
-from sim.robot.layout import DEFAULT_LAYOUT, CellLayout
 
 
 def fixed_pose(standoff_mm: float = 300.0) -> Any:

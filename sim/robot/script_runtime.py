@@ -19,7 +19,7 @@ from collections.abc import Coroutine
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from sim.robot import kinematics as kin
+from cell.geometry import kinematics as kin
 from sim.robot.motion import MotionError
 
 if TYPE_CHECKING:

@@ -11,11 +11,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from cell.clock import Clock
+from cell.geometry.layout import DEFAULT_LAYOUT, CellLayout
 from sim.control import ControlServer
 from sim.robot.controller import UrControllerSim
 from sim.robot.dashboard import DASHBOARD_PORT, DashboardServer
 from sim.robot.faults import RobotFaults
-from sim.robot.layout import DEFAULT_LAYOUT, CellLayout
 from sim.robot.rtde_server import RTDE_PORT, RtdeServer
 from sim.robot.script_server import SCRIPT_PORT, ScriptServer
 
