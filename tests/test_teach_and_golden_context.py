@@ -40,7 +40,9 @@ async def test_a_taught_part_is_kept_and_never_ok(tmp_path):
     assert gold.manifest["context"]["camera.renderer"] == "abc123"
     assert gold.manifest["context"]["recipe_hash"] == golden_mod.recipe_hash(rec)
     again = golden_mod.load(rec, tmp_path / "g")
-    assert again is not None and again.problems_for(rec, golden_mod.teach_context(rec, CAMERA)) == []
+    assert (
+        again is not None and again.problems_for(rec, golden_mod.teach_context(rec, CAMERA)) == []
+    )
 
 
 async def test_a_lost_capture_teaches_nothing_and_says_why(tmp_path):
