@@ -21,8 +21,8 @@ from enum import StrEnum
 
 from cell.clock import Clock
 from cell.config import CellSettings
+from cell.cycle import Inspector, Outcome, PartInfo
 from cell.hal import DeviceError, Plc, PlcInputs, PlcOutputs, PlcResult
-from cell.inspection import Inspector, Outcome, PartInfo
 from cell.packml import Command, InvalidCommand, PackML, State
 from cell.status import AlarmCode, CellStatus, PartResult, Verdict
 
@@ -368,6 +368,7 @@ class CellController:
             cycle_s=now - cycle.started_s,
             finished_at=now,
             details=dict(outcome.details),
+            defects=outcome.defects,
         )
         self.status.record_result(result)
         log.info("part %d: %s (%s)", result.serial, result.verdict.value, result.reason)

@@ -1,77 +1,28 @@
-"""What the controller runs for one part: an :class:`Inspector` turns a part into an outcome.
-
-The recipe engine provides the full inspector (move, show pattern, capture, compare). Until a
-camera and a robot are configured, :class:`PatternsOnlyInspector` shows the recipe's patterns and
-returns INCOMPLETE with the reason, so a cell without them never passes a part.
+"""The inspector of a cell that cannot judge: :class:`PatternsOnlyInspector` shows the
+recipe's patterns and returns INCOMPLETE with the reason, so a cell without a camera and a
+robot never passes a part. (The full inspector is :class:`cell.recipe.inspector.RecipeInspector`;
+the cycle's values are in :mod:`cell.cycle`, the recipe book in :mod:`cell.recipe.book`.)
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, Protocol
-
 from cell.clock import Clock
-from cell.hal import DeviceError, PatternScreen, PatternSpec
-from cell.recipe.schema import Recipe, load_recipe
+from cell.cycle import Inspector, Outcome, PartInfo
+from cell.hal import DeviceError, PatternScreen
+from cell.recipe.book import RecipeBook, RecipeBookError
+from cell.recipe.screen_pattern import screen_pattern
 from cell.status import Verdict
 
-
-@dataclass(frozen=True)
-class PartInfo:
-    serial: int
-    recipe_id: int
-
-
-@dataclass(frozen=True)
-class Outcome:
-    verdict: Verdict
-    reason: str
-    details: dict[str, Any] = field(default_factory=dict)
-
-
-class Inspector(Protocol):
-    async def inspect(self, part: PartInfo) -> Outcome:
-        """Inspect one part. Cancellation (hold, abort) is handled by the caller."""
-        ...
-
-
-def screen_pattern(recipe: Recipe, projector_px_per_mm: float) -> PatternSpec:
-    """The pattern the screen generates for a recipe: regions of ``rog_mm`` on the part are
-    ``rog_mm * projector_px_per_mm`` projector pixels (at least one)."""
-    p = recipe.pattern
-    cell_px = max(1, round(p.rog_mm * projector_px_per_mm))
-    return PatternSpec(kind=p.kind, cell_px=cell_px, levels=p.levels, colour=p.colour)
-
-
-class RecipeBookError(ValueError):
-    pass
-
-
-class RecipeBook:
-    """Recipes by the id the PLC requests (input register 0). Every file is validated when the
-    book is loaded, so a bad recipe is refused before the cell starts."""
-
-    def __init__(self, recipes: dict[int, Recipe]) -> None:
-        self._by_id = recipes
-
-    @classmethod
-    def from_dir(cls, directory: Path) -> RecipeBook:
-        recipes: dict[int, Recipe] = {}
-        for path in sorted(directory.glob("*.yaml")):
-            recipe = load_recipe(path)
-            if recipe.id in recipes:
-                raise RecipeBookError(
-                    f"{path}: recipe id {recipe.id} is also used by {recipes[recipe.id].source}"
-                )
-            recipes[recipe.id] = recipe
-        return cls(recipes)
-
-    def get(self, recipe_id: int) -> Recipe | None:
-        return self._by_id.get(recipe_id)
-
-    def ids(self) -> list[int]:
-        return sorted(self._by_id)
+# Re-exported for code written before the split (cell.cycle, cell.recipe.book, ...).
+__all__ = [
+    "Inspector",
+    "Outcome",
+    "PartInfo",
+    "PatternsOnlyInspector",
+    "RecipeBook",
+    "RecipeBookError",
+    "screen_pattern",
+]
 
 
 class PatternsOnlyInspector:

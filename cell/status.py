@@ -14,9 +14,12 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field, replace
 from enum import IntEnum, StrEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cell.packml import State
+
+if TYPE_CHECKING:  # cell.cycle imports Verdict from here
+    from cell.cycle import Defect
 
 
 class Verdict(StrEnum):
@@ -70,6 +73,7 @@ class PartResult:
     cycle_s: float
     finished_at: float
     details: dict[str, Any] = field(default_factory=dict)
+    defects: tuple[Defect, ...] = ()  # the distinct defects, where on the part each lies
 
 
 @dataclass(frozen=True)

@@ -142,11 +142,11 @@ def test_killed_controller_leaves_a_consistent_store(tmp_path: Path) -> None:
                 if p.verdict == "INCOMPLETE":
                     assert p.reason
                 else:
-                    assert [c["idx"] for c in caps] == list(range(CAPTURES))
+                    assert [c.index for c in caps] == list(range(CAPTURES))
                 if p.id in recovered:
                     assert p.verdict == "INCOMPLETE" and "recovered" in (p.reason or "")
                 for c in caps:
-                    for rel in (c["image_path"], c["overlay_path"]):
+                    for rel in (c.image_path, c.overlay_path):
                         assert rel is None or (store.dir / rel).is_file()
             serials = [str(p.serial) for p in parts]
         finally:

@@ -8,8 +8,8 @@ from dataclasses import dataclass, replace
 from cell.clock import ManualClock
 from cell.config import CellSettings
 from cell.controller import CellController
+from cell.cycle import Outcome, PartInfo
 from cell.hal import DeviceDisconnected, PlcInputs, PlcOutputs
-from cell.inspection import Outcome, PartInfo
 from cell.packml import Command, State
 from cell.status import CellStatus, Verdict
 

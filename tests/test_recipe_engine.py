@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from cell.clock import ManualClock
+from cell.cycle import PartInfo
 from cell.hal import CameraSettings, DeviceTimeout, DisplayState, Frame, RobotSafety
-from cell.inspection import PartInfo
 from cell.recipe import golden as golden_mod
 from cell.recipe.engine import RecipeEngine
 from cell.recipe.plan import RETRACT, Limits, Move, ShowPattern, compile_plan, dry_run
@@ -159,7 +159,8 @@ async def test_defect_makes_nok(setup):
     bad[100:110, 120:130] = 255
     record, _ = await run(plan, gold, [base.astype(np.uint8), bad])
     assert record.outcome.verdict is Verdict.NOK
-    assert record.defects and record.defects[0]["capture"] == 1
+    assert record.defects and record.defects[0].capture == 1
+    assert record.outcome.defects == tuple(d for d in record.defects if d.distinct)
 
 
 async def test_camera_timeout_makes_incomplete_never_ok(setup):

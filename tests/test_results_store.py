@@ -5,7 +5,9 @@ import sys
 import numpy as np
 import pytest
 
+from cell.cycle import CaptureOutcome, Defect
 from cell.results.store import ResultStore
+from cell.status import Verdict
 
 
 def test_part_lifecycle_images_and_csv(tmp_path):
@@ -24,13 +26,20 @@ def test_part_lifecycle_images_and_csv(tmp_path):
             dx_px=0.1,
             dy_px=0.2,
             quality=0.9,
-            outcome="defect",
+            outcome=CaptureOutcome.DEFECT,
             reason="1",
         )
-        store.add_defects(pid, cid, [{"polarity": "dark", "area_px": 5, "x_mm": 1.0}])
-        store.finish_part(pid, "NOK", "1 defect", 2.5)
+        first = store.add_defect(pid, cid, Defect(0, "dark", 5, 12.0, (3.0, 4.0), (1.0, 2.0, 0.5)))
+        again = Defect(1, "dark", 6, 11.0, (5.0, 6.0), (1.1, 2.0, 0.5), merged_into=0)
+        store.add_defect(pid, None, again, merged_into=first)
+        store.finish_part(pid, Verdict.NOK, "1 defect", 2.5)
         row = store.parts()[0]
-        assert (row.serial, row.verdict, row.golden_version) == (42, "NOK", "g1")
+        assert (row.serial, row.verdict, row.golden_version) == (42, Verdict.NOK, "g1")
+        (cap,) = store.captures_of(pid)
+        assert (cap.index, cap.outcome, cap.image_path) == (0, CaptureOutcome.DEFECT, rel)
+        d0, d1 = store.defects_of(pid)
+        assert d0.point_mm == (1.0, 2.0, 0.5) and (d0.x_px, d0.area_px) == (3.0, 5)
+        assert d1.merged_into == d0.id and d1.capture_id is None
         assert (tmp_path / rel).exists()
         assert store.export_csv(tmp_path / "out.csv") == 1
     with open(tmp_path / "out.csv") as f:

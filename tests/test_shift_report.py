@@ -1,19 +1,22 @@
 import json
 
 from cell.results.report import SeededDefect, ShiftPart, summarise, write_report
+from cell.status import Verdict
 
 
 def parts():
     d = SeededDefect
     return [
-        ShiftPart(1, [], "OK", cycle_s=2.0),
-        ShiftPart(2, [], "NOK", cycle_s=2.1),  # a false reject
+        ShiftPart(1, [], Verdict.OK, cycle_s=2.0),
+        ShiftPart(2, [], Verdict.NOK, cycle_s=2.1),  # a false reject
         ShiftPart(
-            3, [d("crater", 0.6, (1, 2, 0))], "NOK", reported_mm=[(1.2, 2.1, 0)], cycle_s=2.2
+            3, [d("crater", 0.6, (1, 2, 0))], Verdict.NOK, reported_mm=[(1.2, 2.1, 0)], cycle_s=2.2
         ),
-        ShiftPart(4, [d("crack", 0.5, (5, 5, 0))], "NOK", reported_mm=[(-9, -9, 0)], cycle_s=2.0),
-        ShiftPart(5, [d("colour", 0.7, (0, 0, 0))], "OK", cycle_s=1.9),  # an escape
-        ShiftPart(6, [d("crater", 0.6, (0, 0, 0), covered=False)], "INCOMPLETE"),
+        ShiftPart(
+            4, [d("crack", 0.5, (5, 5, 0))], Verdict.NOK, reported_mm=[(-9, -9, 0)], cycle_s=2.0
+        ),
+        ShiftPart(5, [d("colour", 0.7, (0, 0, 0))], Verdict.OK, cycle_s=1.9),  # an escape
+        ShiftPart(6, [d("crater", 0.6, (0, 0, 0), covered=False)], Verdict.INCOMPLETE),
     ]
 
 

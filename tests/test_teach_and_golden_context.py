@@ -8,7 +8,7 @@ import pytest
 from test_recipe_engine import FakeCamera, FakeRobot, FakeScreen, Log, pose_for, recipe, texture
 
 from cell.clock import ManualClock
-from cell.inspection import PartInfo
+from cell.cycle import PartInfo
 from cell.recipe import golden as golden_mod
 from cell.recipe.engine import RecipeEngine
 from cell.recipe.plan import Limits, compile_plan, dry_run

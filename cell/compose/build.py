@@ -23,10 +23,12 @@ from cell.compose import devices
 from cell.compose.twins import TwinProcess
 from cell.config import CellConfig, ConfigError
 from cell.controller import CellController
+from cell.cycle import Inspector
 from cell.geometry.layout import DEFAULT_LAYOUT, CellLayout
 from cell.hal import Camera, PatternScreen, Plc, Robot
-from cell.inspection import Inspector, PatternsOnlyInspector, RecipeBook
+from cell.inspection import PatternsOnlyInspector
 from cell.recipe import golden as golden_mod
+from cell.recipe.book import RecipeBook
 from cell.recipe.schema import Recipe, load_recipe
 from cell.results.store import ResultStore
 from cell.status import CellStatus

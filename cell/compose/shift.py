@@ -162,16 +162,14 @@ def _report(
             SeededDefect(d["kind"], d["size_mm"], tuple(d["point_mm"]))
             for d in truth.get(serial, {}).get("defects", [])
         ]
-        reported = []
-        if r is not None:
-            for d in r.details.get("defect_list", []):
-                if d.get("x_mm") is not None:
-                    reported.append((d["x_mm"], d["y_mm"], d["z_mm"]))
+        reported = (
+            [d.point_mm for d in r.defects if d.point_mm is not None] if r is not None else []
+        )
         parts.append(
             ShiftPart(
                 serial,
                 seeded,
-                r.verdict.value if r else "none",
+                r.verdict if r else None,
                 r.reason if r else "no result",
                 entry.get("bin"),
                 r.cycle_s if r else None,

@@ -14,14 +14,15 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from typing import Any, assert_never
 
 from cell.clock import Clock
+from cell.cycle import Defect, Outcome, PartInfo
 from cell.hal import Camera, DeviceError, Frame, PatternScreen, Pose, Robot
-from cell.inspection import Outcome, PartInfo
 from cell.recipe.golden import GoldenSet, compare_settings_of
 from cell.recipe.plan import (
     Capture,
@@ -59,7 +60,7 @@ class CycleRecord:
     part: PartInfo
     plan: Plan
     captures: list[CaptureRecord]
-    defects: list[dict[str, Any]]
+    defects: list[Defect]  # every blob; a repeat names the defect it repeats (merged_into)
     outcome: Outcome
     timings: dict[str, float]
 
@@ -206,53 +207,37 @@ class RecipeEngine:
             if isinstance(r, BaseException):
                 raise r
 
-    def _defects(self, plan: Plan, records: list[CaptureRecord]) -> list[dict[str, Any]]:
+    def _defects(self, plan: Plan, records: list[CaptureRecord]) -> list[Defect]:
         """Blobs of every capture, placed on the part where possible; one defect seen in two
         captures (closer than merge_distance_mm on the part) is reported once."""
         merge_mm = plan.recipe.detection.merge_distance_mm
-        out: list[dict[str, Any]] = []
+        out: list[Defect] = []
         for rec in records:
             if rec.result is None or rec.result.unalignable:
                 continue
             for blob in rec.result.blobs:
-                d: dict[str, Any] = {
-                    "capture": rec.index,
-                    "polarity": blob.polarity,
-                    "area_px": blob.area_px,
-                    "contrast_dn": blob.contrast_dn,
-                    "x_px": blob.centroid_px[0],
-                    "y_px": blob.centroid_px[1],
-                    "x_mm": None,
-                    "y_mm": None,
-                    "z_mm": None,
-                    "merged_into": None,
-                }
+                point: tuple[float, float, float] | None = None
+                merged: int | None = None
                 if self.locate is not None and rec.tcp_pose is not None:
-                    p = self.locate(rec.index, rec.tcp_pose, blob.centroid_px)
-                    if p is not None:
-                        d["x_mm"], d["y_mm"], d["z_mm"] = p
-                        for j, other in enumerate(out):
-                            if other["merged_into"] is None and other["x_mm"] is not None:
-                                dist = (
-                                    sum(
-                                        (a - b) ** 2
-                                        for a, b in zip(
-                                            p,
-                                            (other["x_mm"], other["y_mm"], other["z_mm"]),
-                                            strict=True,
-                                        )
-                                    )
-                                    ** 0.5
-                                )
-                                if dist <= merge_mm:
-                                    d["merged_into"] = j
-                                    break
-                out.append(d)
+                    point = self.locate(rec.index, rec.tcp_pose, blob.centroid_px)
+                    if point is not None:
+                        merged = _first_within(out, point, merge_mm)
+                out.append(
+                    Defect(
+                        capture=rec.index,
+                        polarity=blob.polarity,
+                        area_px=int(blob.area_px),
+                        contrast_dn=float(blob.contrast_dn),
+                        centroid_px=(float(blob.centroid_px[0]), float(blob.centroid_px[1])),
+                        point_mm=point,
+                        merged_into=merged,
+                    )
+                )
         return out
 
     @staticmethod
     def _decide(
-        records: list[CaptureRecord], defects: list[dict[str, Any]], failures: list[str]
+        records: list[CaptureRecord], defects: list[Defect], failures: list[str]
     ) -> Outcome:
         problems = list(failures)
         for rec in records:
@@ -264,17 +249,31 @@ class RecipeEngine:
                 problems.append(f"capture {rec.index}: not compared")
             elif rec.result.unalignable:
                 problems.append(f"capture {rec.index}: unalignable ({rec.result.reason})")
-        distinct = [d for d in defects if d["merged_into"] is None]
+        distinct = tuple(d for d in defects if d.distinct)
         details = {"defects": len(distinct), "problems": problems}
         if distinct:
-            where = sorted({d["capture"] for d in distinct})
+            where = sorted({d.capture for d in distinct})
             reason = f"{len(distinct)} defect(s) in capture(s) {where}"
             if problems:
                 reason += f"; also incomplete: {'; '.join(problems)}"
-            return Outcome(Verdict.NOK, reason, details)
+            return Outcome(Verdict.NOK, reason, details, distinct)
         if problems:
-            return Outcome(Verdict.INCOMPLETE, "; ".join(problems), details)
+            return Outcome(Verdict.INCOMPLETE, "; ".join(problems), details, distinct)
         return Outcome(Verdict.OK, f"{len(records)} capture(s) clean", details)
+
+
+def _first_within(
+    defects: list[Defect], point: tuple[float, float, float], distance_mm: float
+) -> int | None:
+    """The index of the first distinct, placed defect within ``distance_mm`` of ``point``."""
+    for j, other in enumerate(defects):
+        if (
+            other.distinct
+            and other.point_mm is not None
+            and math.dist(point, other.point_mm) <= distance_mm
+        ):
+            return j
+    return None
 
 
 def overlays(record: CycleRecord) -> dict[int, Any]:

@@ -15,8 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cell.inspection import Outcome, PartInfo, RecipeBook
+from cell.cycle import CaptureOutcome, Outcome, PartInfo
 from cell.recipe import golden as golden_mod
+from cell.recipe.book import RecipeBook
 from cell.recipe.engine import CycleRecord, RecipeEngine, overlays
 from cell.recipe.plan import (
     JointsFor,
@@ -105,19 +106,20 @@ class RecipeInspector:
             record = await self.engine.run(ready.plan, ready.golden, part)
         except asyncio.CancelledError:
             if self.store is not None and pid is not None:
-                self.store.finish_part(pid, "INCOMPLETE", "interrupted", 0.0)
+                self.store.finish_part(pid, Verdict.INCOMPLETE, "interrupted", 0.0)
             raise
         except Exception as exc:
             if self.store is not None and pid is not None:
-                self.store.finish_part(pid, "INCOMPLETE", f"engine failed: {exc}", 0.0)
+                self.store.finish_part(pid, Verdict.INCOMPLETE, f"engine failed: {exc}", 0.0)
             raise
         self.last_record = record
         if self.store is not None and pid is not None:
             await asyncio.to_thread(self._store, pid, record)
         details = dict(record.outcome.details)
         details["timings"] = record.timings
-        details["defect_list"] = [d for d in record.defects if d["merged_into"] is None]
-        return Outcome(record.outcome.verdict, record.outcome.reason, details)
+        return Outcome(
+            record.outcome.verdict, record.outcome.reason, details, record.outcome.defects
+        )
 
     def _save_images(self, pid: int, record: CycleRecord) -> dict[int, tuple[str | None, ...]]:
         """Every capture's PNG (and overlay, where it has blobs), encoded in parallel: PNG
@@ -158,26 +160,24 @@ class RecipeInspector:
                 dy_px=r.registration.dy_px if r else None,
                 quality=r.registration.quality if r else None,
                 outcome=(
-                    "error"
+                    CaptureOutcome.ERROR
                     if rec.error or r is None
-                    else "unalignable"
+                    else CaptureOutcome.UNALIGNABLE
                     if r.unalignable
-                    else "defect"
+                    else CaptureOutcome.DEFECT
                     if r.blobs
-                    else "clean"
+                    else CaptureOutcome.CLEAN
                 ),
                 reason=rec.error or (r.reason if r else "not compared"),
                 timings=rec.timings,
             )
         db_ids: list[int] = []  # the engine's merged_into indexes its list; the store uses row ids
         for d in record.defects:
-            row = dict(d)
-            if d["merged_into"] is not None:
-                row["merged_into"] = db_ids[d["merged_into"]]
-            db_ids += self.store.add_defects(pid, ids.get(d["capture"]), [row])
+            merged = None if d.merged_into is None else db_ids[d.merged_into]
+            db_ids.append(self.store.add_defect(pid, ids.get(d.capture), d, merged))
         self.store.finish_part(
             pid,
-            record.outcome.verdict.value,
+            record.outcome.verdict,
             record.outcome.reason,
             record.timings.get("cycle_s", 0.0),
             record.timings,

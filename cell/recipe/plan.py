@@ -17,9 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from cell.hal import CameraSettings, Joints, PatternSpec, Pose, Roi
-from cell.inspection import screen_pattern
 from cell.recipe.golden import GoldenSet
 from cell.recipe.schema import Recipe
+from cell.recipe.screen_pattern import screen_pattern
 
 RETRACT = -1  # Move.capture of the move after the last capture
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from cell.inspection import Outcome, PartInfo
+from cell.cycle import Outcome, PartInfo
 from cell.recipe import golden as golden_mod
 from cell.recipe.engine import RecipeEngine
 from cell.recipe.plan import Plan

@@ -24,6 +24,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from cell.status import Verdict
+
 VERDICTS = ("OK", "NOK", "INCOMPLETE")
 
 
@@ -39,7 +41,7 @@ class SeededDefect:
 class ShiftPart:
     serial: int
     seeded: list[SeededDefect]
-    verdict: str  # OK, NOK, INCOMPLETE, or "none" when the cell gave no result
+    verdict: Verdict | None  # None when the cell gave no result
     reason: str = ""
     bin: str | None = None
     cycle_s: float | None = None
@@ -49,6 +51,10 @@ class ShiftPart:
     @property
     def good(self) -> bool:
         return not self.seeded
+
+    @property
+    def verdict_text(self) -> str:
+        return "none" if self.verdict is None else str(self.verdict)
 
 
 @dataclass(frozen=True)
@@ -97,7 +103,7 @@ def _size_bin(size_mm: float) -> str:
 
 
 def summarise(parts: list[ShiftPart], match_mm: float = 1.5) -> ShiftSummary:
-    counts = Counter(p.verdict for p in parts)
+    counts = Counter(p.verdict_text for p in parts)
     seeded = found = 0
     by_kind: dict[str, list[int]] = {}
     by_size: dict[str, list[int]] = {}
@@ -220,9 +226,9 @@ def write_report(
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     e = html.escape
     rows = "\n".join(
-        f"<tr class='{e(p.verdict)}'><td>{p.serial}</td><td>"
+        f"<tr class='{e(p.verdict_text)}'><td>{p.serial}</td><td>"
         + (e(", ".join(f"{d.kind} {d.size_mm:.2f} mm" for d in p.seeded)) or "good")
-        + f"</td><td>{e(p.verdict)}</td><td>{e(p.bin or '-')}</td>"
+        + f"</td><td>{e(p.verdict_text)}</td><td>{e(p.bin or '-')}</td>"
         f"<td>{'' if p.cycle_s is None else f'{p.cycle_s:.2f}'}</td><td>{e(p.reason)}</td>"
         + (f"<td><a href='{e(p.overlay)}'>overlay</a></td>" if p.overlay else "<td></td>")
         + "</tr>"

@@ -31,6 +31,9 @@ from typing import Any
 import cv2
 import numpy as np
 
+from cell.cycle import CaptureOutcome, Defect
+from cell.status import Verdict
+
 SCHEMA_VERSION = 1
 
 _DDL = """
@@ -82,10 +85,68 @@ class PartRow:
     golden_version: str | None
     started_at: float
     finished_at: float | None
-    verdict: str | None
+    verdict: Verdict | None
     reason: str | None
     cycle_s: float | None
     timings: str | None
+
+    @classmethod
+    def from_row(cls, row: Sequence[Any]) -> PartRow:
+        values = list(row)
+        values[8] = None if values[8] is None else Verdict(values[8])
+        return cls(*values)
+
+
+@dataclass(frozen=True)
+class CaptureRow:
+    """One stored capture (``captures`` table; ``index`` is its column ``idx``)."""
+
+    id: int
+    part_id: int
+    index: int
+    yaw_deg: float | None
+    pitch_deg: float | None
+    image_path: str | None
+    overlay_path: str | None
+    dx_px: float | None
+    dy_px: float | None
+    quality: float | None
+    outcome: CaptureOutcome | None
+    reason: str | None
+    timings: str | None
+
+    @classmethod
+    def from_row(cls, row: Sequence[Any]) -> CaptureRow:
+        values = list(row)
+        values[10] = None if values[10] is None else CaptureOutcome(values[10])
+        return cls(*values)
+
+    def timings_dict(self) -> dict[str, float]:
+        return dict(json.loads(self.timings or "{}"))
+
+
+@dataclass(frozen=True)
+class DefectRow:
+    """One stored defect; ``merged_into`` is the row id of the defect it repeats."""
+
+    id: int
+    part_id: int
+    capture_id: int | None
+    polarity: str | None
+    area_px: int | None
+    contrast_dn: float | None
+    x_px: float | None
+    y_px: float | None
+    x_mm: float | None
+    y_mm: float | None
+    z_mm: float | None
+    merged_into: int | None
+
+    @property
+    def point_mm(self) -> tuple[float, float, float] | None:
+        if self.x_mm is None or self.y_mm is None or self.z_mm is None:
+            return None
+        return (self.x_mm, self.y_mm, self.z_mm)
 
 
 class StoreBusy(RuntimeError):
@@ -259,7 +320,7 @@ class ResultStore:
         dx_px: float | None,
         dy_px: float | None,
         quality: float | None,
-        outcome: str,
+        outcome: CaptureOutcome,
         reason: str,
         timings: dict[str, float] | None = None,
     ) -> int:
@@ -278,71 +339,81 @@ class ResultStore:
                     dx_px,
                     dy_px,
                     quality,
-                    outcome,
+                    CaptureOutcome(outcome).value,
                     reason,
                     json.dumps(timings or {}),
                 ),
             )
         return int(cur.lastrowid or 0)
 
-    def add_defects(
-        self, part_id: int, capture_id: int | None, defects: Sequence[dict[str, Any]]
-    ) -> list[int]:
-        ids: list[int] = []
+    def add_defect(
+        self,
+        part_id: int,
+        capture_id: int | None,
+        defect: Defect,
+        merged_into: int | None = None,
+    ) -> int:
+        """Store one defect; ``merged_into`` is the row id of the defect it repeats."""
+        x, y, z = defect.point_mm if defect.point_mm is not None else (None, None, None)
         with self._tx():
-            for d in defects:
-                cur = self.db.execute(
-                    "INSERT INTO defects(part_id, capture_id, polarity, area_px, contrast_dn,"
-                    " x_px, y_px, x_mm, y_mm, z_mm, merged_into)"
-                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                    (
-                        part_id,
-                        capture_id,
-                        d.get("polarity"),
-                        d.get("area_px"),
-                        d.get("contrast_dn"),
-                        d.get("x_px"),
-                        d.get("y_px"),
-                        d.get("x_mm"),
-                        d.get("y_mm"),
-                        d.get("z_mm"),
-                        d.get("merged_into"),
-                    ),
-                )
-                ids.append(int(cur.lastrowid or 0))
-        return ids
+            cur = self.db.execute(
+                "INSERT INTO defects(part_id, capture_id, polarity, area_px, contrast_dn,"
+                " x_px, y_px, x_mm, y_mm, z_mm, merged_into)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    part_id,
+                    capture_id,
+                    defect.polarity,
+                    defect.area_px,
+                    defect.contrast_dn,
+                    defect.centroid_px[0],
+                    defect.centroid_px[1],
+                    x,
+                    y,
+                    z,
+                    merged_into,
+                ),
+            )
+        return int(cur.lastrowid or 0)
 
     def finish_part(
         self,
         part_id: int,
-        verdict: str,
+        verdict: Verdict,
         reason: str,
         cycle_s: float,
         timings: dict[str, float] | None = None,
     ) -> None:
-        if verdict not in ("OK", "NOK", "INCOMPLETE"):
+        if verdict not in tuple(Verdict):
             raise ValueError(f"verdict must be OK, NOK or INCOMPLETE, got {verdict!r}")
+        verdict = Verdict(verdict)
         with self._tx():
             self.db.execute(
                 "UPDATE parts SET verdict=?, reason=?, cycle_s=?, finished_at=?, timings=?"
                 " WHERE id=? AND verdict IS NULL",
-                (verdict, reason, cycle_s, time.time(), json.dumps(timings or {}), part_id),
+                (verdict.value, reason, cycle_s, time.time(), json.dumps(timings or {}), part_id),
             )
 
     # ----------------------------------------------------------------- reading
     def parts(self, limit: int | None = None) -> list[PartRow]:
         q = "SELECT * FROM parts ORDER BY id DESC" + (f" LIMIT {int(limit)}" if limit else "")
-        return [PartRow(*row) for row in self.db.execute(q).fetchall()]
+        return [PartRow.from_row(row) for row in self.db.execute(q).fetchall()]
 
-    def defects_of(self, part_id: int) -> list[dict[str, Any]]:
-        cur = self.db.execute("SELECT * FROM defects WHERE part_id=? ORDER BY id", (part_id,))
-        cols = [c[0] for c in cur.description]
-        return [dict(zip(cols, row, strict=True)) for row in cur.fetchall()]
+    def defects_of(self, part_id: int) -> list[DefectRow]:
+        cur = self.db.execute(
+            "SELECT id, part_id, capture_id, polarity, area_px, contrast_dn, x_px, y_px, x_mm,"
+            " y_mm, z_mm, merged_into FROM defects WHERE part_id=? ORDER BY id",
+            (part_id,),
+        )
+        return [DefectRow(*row) for row in cur.fetchall()]
 
-    def captures_of(self, part_id: int) -> list[dict[str, Any]]:
-        cur = self.db.execute("SELECT * FROM captures WHERE part_id=? ORDER BY idx", (part_id,))
-        cols = [c[0] for c in cur.description]
-        return [dict(zip(cols, row, strict=True)) for row in cur.fetchall()]
+    def captures_of(self, part_id: int) -> list[CaptureRow]:
+        cur = self.db.execute(
+            "SELECT id, part_id, idx, yaw_deg, pitch_deg, image_path, overlay_path, dx_px, dy_px,"
+            " quality, outcome, reason, timings FROM captures WHERE part_id=? ORDER BY idx",
+            (part_id,),
+        )
+        return [CaptureRow.from_row(row) for row in cur.fetchall()]
 
     def export_csv(self, path: str | Path) -> int:
         rows = list(reversed(self.parts()))
@@ -378,7 +449,7 @@ class ResultStore:
                         r.golden_version,
                         r.started_at,
                         r.finished_at,
-                        r.verdict,
+                        None if r.verdict is None else r.verdict.value,
                         r.reason,
                         r.cycle_s,
                         n,

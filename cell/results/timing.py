@@ -103,7 +103,7 @@ def stage_timings(store: ResultStore) -> list[StageTiming]:
         t = json.loads(row.timings) if row.timings else {}
         if "cycle_s" not in t:
             continue
-        caps = [json.loads(c["timings"] or "{}") for c in store.captures_of(row.id)]
+        caps = [c.timings_dict() for c in store.captures_of(row.id)]
         n = len(caps)
         if n == 0:
             continue
