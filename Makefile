@@ -6,8 +6,9 @@ STAMP := $(VENV)/.bootstrapped
 
 .PHONY: setup demo demo-backbone test check lint format typecheck layering unit hil lock clean
 
-# The main job: a short simulated shift on the emblem recipe (every device behind its real wire),
-# ending with the report's path. DEMO_ARGS adds or overrides options of `cell line`.
+# The main job: a short simulated shift of the cell in cell/data/sim-cell.yaml (every device
+# behind its real wire, teach included) on the emblem's demo recipe, ending with the report's
+# path. DEMO_ARGS adds or overrides options of `cell line` (e.g. --recipe for the full recipe).
 DEMO_ARGS ?=
 
 $(STAMP): pyproject.toml requirements.lock scripts/bootstrap.sh
@@ -17,7 +18,8 @@ $(STAMP): pyproject.toml requirements.lock scripts/bootstrap.sh
 setup: $(STAMP)
 
 demo: setup
-	$(BIN)/cell line --parts 8 --teach 60 --robot-speed 8 --out runs/demo $(DEMO_ARGS)
+	PYOPENGL_PLATFORM=$${PYOPENGL_PLATFORM:-egl} $(BIN)/cell line --config sim-cell \
+	  --recipe recipes/emblem-demo.yaml --parts 8 --teach 16 --reteach --out runs/demo $(DEMO_ARGS)
 
 # The backbone alone: PLC and screen twins, patterns shown, honest INCOMPLETE verdicts.
 demo-backbone: setup

@@ -42,3 +42,20 @@ def test_every_flag_reaches_the_shift():
         3.0,
         False,
     )
+
+
+def test_the_shift_runs_the_configs_cell_with_only_the_flags_given():
+    from cell.compose.shift import line_config
+
+    args = build_parser().parse_args(["line", "--out", "x", "--quality", "standard"])
+    cfg = line_config(options(args))
+    camera = cfg.devices["camera"].options
+    assert camera["quality"] == "standard" and camera["engine"] == "gl"  # engine: the config's
+    assert camera["jitter_mm"] == 0.05
+    assert cfg.devices["robot"].twin.args == ("--speed", "8")  # the config's robot speed
+    assert cfg.data_dir == Path("x") and len(cfg.recipes) == 1
+
+    fast = line_config(options(build_parser().parse_args(["line", "--robot-speed", "4"])))
+    assert fast.devices["robot"].twin.args[-2:] == ("--speed", "4.0")
+    elsewhere = build_parser().parse_args(["line", "--out", "x", "--data", "d"])
+    assert options(elsewhere).out == Path("d")

@@ -31,26 +31,30 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--teach", type=int, default=60, help="good parts taught before the shift (>= 2)"
     )
     p.add_argument(
-        "--quality", default="draft", help="camera-twin quality preset (draft, standard, fine)"
+        "--quality",
+        default=None,
+        help="camera-twin quality preset (draft, standard, fine; default: the config's)",
     )
-    p.add_argument("--engine", default="gl", choices=("gl", "numpy"), help="camera-twin renderer")
-    p.add_argument("--robot-host", default="127.0.0.61", help="loopback address of the robot twin")
+    p.add_argument("--engine", default=None, choices=("gl", "numpy"), help="camera-twin renderer")
+    p.add_argument(
+        "--robot-host", default=None, help="loopback address of the robot twin (config's)"
+    )
     p.add_argument(
         "--robot-speed",
         type=float,
-        default=1.0,
-        help="robot twin clock factor (2 = motions take half the wall time)",
+        default=None,
+        help="robot twin clock factor (2 = motions take half the wall time; default: config's)",
     )
     p.add_argument(
         "--jitter-mm",
         type=float,
-        default=0.05,
+        default=None,
         help="placement error of each part on the fixture, std dev [mm]",
     )
     p.add_argument(
         "--jitter-deg",
         type=float,
-        default=0.05,
+        default=None,
         help="placement error of each part about its normal, std dev [deg]",
     )
     p.add_argument(

@@ -43,21 +43,23 @@ def line_config(opts: ShiftOptions) -> config_mod.CellConfig:
     devices = dict(cfg.devices)
     cam = devices["camera"]
     if cam.backend == "sim":
-        options = {
-            **cam.options,
+        given = {
             "seed": opts.seed,
             "engine": opts.engine,
             "quality": opts.quality,
             "jitter_mm": opts.placement_jitter_mm,
             "jitter_deg": opts.placement_jitter_deg,
         }
+        options = {**cam.options, **{k: v for k, v in given.items() if v is not None}}
         devices["camera"] = replace(cam, options=options)
     rob = devices["robot"]
     if rob.twin.spawn:
+        host = rob.options.get("host") if opts.robot_host is None else opts.robot_host
+        speed = () if opts.robot_speed is None else ("--speed", str(opts.robot_speed))
         devices["robot"] = replace(
             rob,
-            options={**rob.options, "host": opts.robot_host},
-            twin=replace(rob.twin, args=(*rob.twin.args, "--speed", str(opts.robot_speed))),
+            options={**rob.options, "host": host},
+            twin=replace(rob.twin, args=(*rob.twin.args, *speed)),
         )
     return replace(cfg, devices=devices, recipes=(opts.recipe,), data_dir=opts.out)
 
@@ -136,9 +138,25 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
 
         mesh = load_mesh(mesh_path(recipe))
         covered_mm2 = float(mesh.area_faces[faces].sum())
-        return _report(out, manifest, done, status, recipe, opts, seconds, timing, covered_mm2)
+        camera = cfg.devices["camera"].options
+        robot_args = cfg.devices["robot"].twin.args
+        settings = {
+            "quality": camera.get("quality", "draft"),
+            "engine": camera.get("engine", "gl"),
+            "robot_speed": _last_value(robot_args, "--speed", 1.0),
+            "config": cfg.source,
+        }
+        return _report(
+            out, manifest, done, status, recipe, opts, seconds, timing, covered_mm2, settings
+        )
     finally:
         await cell.close()
+
+
+def _last_value(args: tuple[str, ...], flag: str, default: float) -> float:
+    """The value a command line gives ``flag`` (its last occurrence wins, as in argparse)."""
+    values = [args[i + 1] for i, a in enumerate(args[:-1]) if a == flag]
+    return float(values[-1]) if values else default
 
 
 def _report(
@@ -151,6 +169,7 @@ def _report(
     seconds: float,
     timing: list[Any],
     covered_mm2: float,
+    settings: dict[str, Any],
 ) -> dict[str, Any]:
     truth = {int(p["serial"]): p["truth"] for p in manifest}
     results = {r.serial: r for r in status.history}
@@ -180,10 +199,8 @@ def _report(
         "recipe": f"{recipe.name} v{recipe.version}",
         "parts": opts.parts,
         "seed": opts.seed,
-        "quality": opts.quality,
-        "engine": opts.engine,
+        **settings,
         "teach": opts.teach,
-        "robot_speed": opts.robot_speed,
         "seconds": round(seconds, 1),
         # The area the defects were seeded over: what "detected in the covered area" covers.
         "covered_mm2": round(covered_mm2, 1),

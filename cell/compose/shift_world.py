@@ -40,13 +40,15 @@ class ShiftOptions:
     seed: int = 1
     good_fraction: float = 0.5
     teach: int = 5
-    quality: str = "draft"
-    engine: str = "gl"
-    robot_host: str = "127.0.0.61"
-    robot_speed: float = 1.0  # the robot twin's clock factor (simulated seconds per second)
+    # camera twin and robot twin settings; None: the config's (cell/data/sim-cell.yaml)
+    quality: str | None = None
+    engine: str | None = None
+    robot_host: str | None = None  # the robot twin's loopback address; None: the config's
+    # the robot twin's clock factor (simulated seconds per second); None: the config's
+    robot_speed: float | None = None
     size_mm: tuple[float, float] = (0.45, 0.75)  # seeded defect sizes, uniform, around 0.6 mm
-    placement_jitter_mm: float = 0.05
-    placement_jitter_deg: float = 0.05
+    placement_jitter_mm: float | None = None
+    placement_jitter_deg: float | None = None
     teach_design: str = "tolerance"  # placements spread over +-teach_span sigma, or "random"
     # Half-width of the tolerance teach box in placement sigmas: +-3 sigma holds 99.2 % of
     # placements on all three axes (+-2.5: 96.3 %); a part beyond the taught box is where the
