@@ -17,7 +17,13 @@ from cell.results.store import ResultStore
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("results", help="list or export inspection results (SQLite store)")
-    p.add_argument("store", help="the results folder (holding results.sqlite and images/)")
+    p.add_argument(
+        "store",
+        nargs="?",
+        help="the results folder (holding results.sqlite and images/), or a cell's data folder",
+    )
+    p.add_argument("--data", help="the cell's data folder (its results are DATA/store)")
+    p.add_argument("--config", help="the cell's config: its data folder's results")
     p.add_argument("--last", type=int, default=20, help="how many recent parts to list")
     p.add_argument("--csv", metavar="FILE", help="export every part to a CSV file")
     p.add_argument(
@@ -26,8 +32,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _folder(args: argparse.Namespace) -> Path | None:
+    """The store folder: STORE as given, DATA/store, or the config's data folder's store; a
+    data folder given as STORE is taken too."""
+    if args.store:
+        given = Path(args.store)
+        return given if (given / "results.sqlite").exists() else given / "store"
+    if args.data:
+        return Path(args.data) / "store"
+    if args.config:
+        from cell import config
+
+        return config.load(args.config).data_dir / "store"
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
-    folder = Path(args.store)
+    try:
+        found = _folder(args)
+    except ValueError as exc:  # a bad config (ConfigError)
+        print(f"cell results: {exc}", file=sys.stderr)
+        return 2
+    if found is None:
+        print("cell results: name a results folder, --data DIR or --config FILE", file=sys.stderr)
+        return 2
+    folder = found
     if not (folder / "results.sqlite").exists():
         print(f"cell results: no results.sqlite in {folder}", file=sys.stderr)
         return 2
