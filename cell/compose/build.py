@@ -232,7 +232,7 @@ async def open_cell(
                 twins[name] = await TwinProcess.start(name, args)
         plc = devices.plc(config.devices["plc"], twins.get("plc"))
         screen = devices.screen(config.devices["screen"], twins.get("screen"))
-        robot = devices.robot(config.devices["robot"], twins.get("robot"))
+        robot = devices.robot(config.devices["robot"], twins.get("robot"), clock)
         for device in (plc, screen, robot):
             if device is not None:
                 await device.connect()

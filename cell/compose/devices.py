@@ -61,9 +61,14 @@ def screen(dev: DeviceConfig, twin: TwinProcess | None) -> PatternScreen | None:
     return SerialPatternScreen(url, timeout_s=float(dev.options.get("timeout_s", 1.0)))
 
 
-def robot(dev: DeviceConfig, twin: TwinProcess | None) -> Robot | None:
+def robot(dev: DeviceConfig, twin: TwinProcess | None, clock: Any = None) -> Robot | None:
     if dev.backend == "none":
         return None
+    if dev.backend == "sim":  # the robot twin without a wire (same model, planner, safety)
+        from cell.geometry.layout import DEFAULT_LAYOUT
+        from sim.robot.inprocess import SimRobot
+
+        return SimRobot(DEFAULT_LAYOUT, clock=clock)
     from drivers.ur_robot import UrRobot
 
     host = str(twin.info["host"]) if twin is not None else robot_host(dev)
@@ -91,7 +96,7 @@ def describe(name: str, dev: DeviceConfig, twin: TwinProcess | None) -> str:
         where = twin.info.get("address") or twin.info.get("url") or twin.info.get("host")
         return f"{dev.backend} {where} (twin, pid {twin.process.pid})"
     if dev.backend == "sim":
-        return "sim (camera twin in this process)"
+        return f"sim ({name} twin in this process)"
     opts = dev.options
     if name == "plc":
         return f"modbus {opts.get('host', '127.0.0.1')}:{opts.get('port', 502)}"
