@@ -1,24 +1,22 @@
-"""The coverage audit's plumbing: the faces a recipe's audit confirms narrow the shift's seeding
-area, and the audit's renders hold defects far enough apart to attribute each blob."""
+"""The coverage audit's plumbing (``cell diag coverage-audit``): the faces a recipe's audit
+confirms narrow the shift's seeding area, and the audit's renders hold defects far enough apart
+to attribute each blob."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
+from cell.compose.diag import coverage_audit
 from cell.planning.coverage import covered_faces
 from cell.planning.parts import load_mesh
 from cell.planning.rig import mesh_path
 from cell.recipe.schema import load_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts"))
-
-import coverage_audit  # noqa: E402
 
 
 def _recipe():
@@ -35,6 +33,20 @@ def test_audit_keeps_only_confirmed_planner_faces(tmp_path: Path) -> None:
     got = covered_faces(audited)
     assert got.tolist() == planner[::3].tolist()
     assert covered_faces(audited, audited=False).tolist() == planner.tolist()
+
+
+def test_the_recipe_names_the_audit_that_cell_diag_writes() -> None:
+    """The emblem recipe's audited faces are the output of ``cell diag coverage-audit`` in the
+    format it writes (the figures, then the face list on one line), not of a script."""
+    rec = _recipe()
+    audit = rec.extra["plan"]["audit"]
+    assert audit["tool"] == coverage_audit.TOOL
+    text = (ROOT / audit["faces"]).read_text()
+    doc = json.loads(text)
+    figures = {k: v for k, v in doc.items() if k != "faces"}
+    again = coverage_audit.audit_text({**figures, "tool": doc["tool"]}, np.asarray(doc["faces"]))
+    assert again == text
+    assert doc["confirmed_faces_n"] == len(doc["faces"])
 
 
 def test_audit_samples_every_kind_on_every_face_and_batches_apart() -> None:

@@ -49,6 +49,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cell.cli.teach",
     "cell.cli.results",
     "cell.cli.line",
+    "cell.cli.diag",
     "sim.study.cli",
     "sim.study.bench",
     "sim.camera.cli_render",

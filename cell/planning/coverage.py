@@ -14,7 +14,7 @@ from cell.recipe.schema import Recipe
 
 def covered_faces(recipe: Recipe, audited: bool = True) -> np.ndarray:
     """Faces the recipe's captures inspect, by the planner's own rule (cell.planning); where
-    the recipe names a coverage audit (plan.audit.faces, scripts/coverage_audit.py), only the
+    the recipe names a coverage audit (plan.audit.faces, ``cell diag coverage-audit``), only the
     faces it confirmed on the mesh against the taught bands."""
     from cell.planning import admissible, parts, visibility
 
@@ -51,7 +51,7 @@ def place_on_face(
     rng: np.random.Generator, triangle: np.ndarray, normal: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """A uniform point of a triangle and a random unit direction in its plane (a defect's
-    centre and orientation; the shift and scripts/coverage_audit.py draw them alike)."""
+    centre and orientation; the shift and ``cell diag coverage-audit`` draw them alike)."""
     r1, r2 = rng.random(2)
     a, b = 1 - math.sqrt(r1), math.sqrt(r1) * (1 - r2)
     point = a * triangle[0] + b * triangle[1] + (1 - a - b) * triangle[2]
