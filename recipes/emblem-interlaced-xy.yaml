@@ -202,7 +202,7 @@ plan:
   phases: 2
   audit:
     faces: recipes/emblem-interlaced-xy.audit.json
-    tool: scripts/coverage_audit.py
+    tool: cell diag coverage-audit  # written by scripts/coverage_audit.py, now this command
     size_mm: 0.45
     rounds: 3
     seed: 2027
