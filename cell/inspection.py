@@ -7,22 +7,11 @@ the cycle's values are in :mod:`cell.cycle`, the recipe book in :mod:`cell.recip
 from __future__ import annotations
 
 from cell.clock import Clock
-from cell.cycle import Inspector, Outcome, PartInfo
+from cell.cycle import Outcome, PartInfo
 from cell.hal import DeviceError, PatternScreen
-from cell.recipe.book import RecipeBook, RecipeBookError
+from cell.recipe.book import RecipeBook
 from cell.recipe.screen_pattern import screen_pattern
 from cell.status import Verdict
-
-# Re-exported for code written before the split (cell.cycle, cell.recipe.book, ...).
-__all__ = [
-    "Inspector",
-    "Outcome",
-    "PartInfo",
-    "PatternsOnlyInspector",
-    "RecipeBook",
-    "RecipeBookError",
-    "screen_pattern",
-]
 
 
 class PatternsOnlyInspector:

@@ -13,6 +13,7 @@ modules are imported only when a config or command names them.
 - :mod:`cell.compose.check`: the commissioning check (``cell run --check``).
 - :mod:`cell.compose.shift`, :mod:`cell.compose.shift_world`: ``cell line``.
 - :mod:`cell.compose.planner`: the planner's robot and face-id hooks.
+- :mod:`cell.compose.diag`: the shift diagnostics that render (``cell diag``).
 - :mod:`cell.compose.twins`: twin processes and the ``cell twin`` table.
 """
 
