@@ -68,7 +68,9 @@ def test_plan_end_to_end_and_deterministic(tmp_path, capsys, small_part):
     _plan(capsys, small_part, csv, out, "--no-verify")
     assert load_recipe(out).camera.exposure_us == 5000
     # --phases 2: every pose taken twice, the second with the pattern shifted half a region
-    _plan(capsys, small_part, csv, out, "--no-verify", "--phases", "2")
+    phased = _plan(capsys, small_part, csv, out, "--no-verify", "--phases", "2")
+    assert res["poses"] == res["captures"]
+    assert (phased["poses"], phased["captures"]) == (res["poses"], 2 * res["poses"])
     two = load_recipe(out)
     assert len(two.captures) == 2 * res["captures"]
     assert [c.pattern_shift for c in two.captures[:2]] == [(0.0, 0.0), (0.5, 0.5)]

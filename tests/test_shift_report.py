@@ -24,10 +24,12 @@ def test_summary_counts_and_rates():
     s = summarise(parts())
     assert (s.parts, s.ok, s.nok, s.incomplete) == (6, 2, 3, 1)
     assert s.false_reject_rate == 0.5
-    assert s.escapes == 1
-    # covered seeded defects: crater (found), crack (reported far away: missed), colour (missed)
-    assert s.detection_rate == 1 / 3
-    assert s.by_kind["crater"] == (1, 1) and s.by_kind["crack"] == (0, 1)
+    assert (s.escapes, s.escapes_covered) == (1, 1)  # the colour patch on part 5, passed OK
+    # a detection rate counts defects anywhere on the part: crater (found), crack (reported far
+    # away: missed), colour (escaped), and the crater on a face the recipe does not cover
+    assert (s.seeded, s.seeded_covered, s.missed) == (4, 3, 3)
+    assert s.detection_rate == 1 / 4 and s.detection_rate_covered == 1 / 3
+    assert s.by_kind["crater"] == (1, 2) and s.by_kind["crack"] == (0, 1)
     assert s.part_detection_rate == 3 / 4  # defective parts not passed OK
 
 
@@ -37,3 +39,17 @@ def test_report_files(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["escapes"] == 1 and summary["meta"]["recipe"] == "test"
     assert "false-reject rate" in path.read_text()
+    assert "anywhere on the part" in path.read_text()
+
+
+def test_the_escape_map_marks_each_seeded_defect(tmp_path):
+    import numpy as np
+
+    from cell.results.report import SurfaceView
+
+    v = np.array([[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0]], float)
+    f = np.array([[0, 1, 2], [0, 2, 3]])
+    surface = SurfaceView(v, f, inspectable=[0, 1], covered=[0])
+    path = write_report(parts(), tmp_path, {"recipe": "test"}, None, surface)
+    assert (tmp_path / "escapes.png").stat().st_size > 0
+    assert "escapes.png" in path.read_text()

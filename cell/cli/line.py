@@ -72,6 +72,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="half-width of the tolerance teach box in placement sigmas (default 3)",
     )
     p.add_argument("--no-images", action="store_true", help="do not keep capture PNGs in the store")
+    p.add_argument(
+        "--seed-area",
+        choices=("inspectable", "covered"),
+        default="inspectable",
+        help="where defects are seeded: anywhere on the part's inspectable surface (default: "
+        "what a line delivers) or only on the faces the recipe covers (diagnosis)",
+    )
     p.add_argument("--config", default=None, help="the cell's config (default: built-in sim-cell)")
     p.add_argument(
         "--data",
@@ -130,4 +137,5 @@ def options(args: argparse.Namespace) -> ShiftOptions:
         save_images=not args.no_images,
         config=None if args.config is None else Path(args.config),
         reuse_golden=not args.reteach,
+        seed_area=args.seed_area,
     )

@@ -161,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
     )
     coverage_png(f"{stem}.plan.png", part, plan.owner, labels, title)
     _map_png(plan, f"{stem}.plan.map.png", args.px_per_mm)
-    summary = _summary(plan, verify, time.perf_counter() - t_start)
+    summary = _summary(plan, verify, time.perf_counter() - t_start, int(getattr(args, "phases", 1)))
     summary.update(
         recipe=str(args.out) if wrote_recipe else None,
         table=f"{stem}.plan.md",
@@ -256,12 +256,15 @@ def _verify(plan: Plan) -> dict[str, Any]:
     }
 
 
-def _summary(plan: Plan, verify: dict[str, Any] | None, seconds: float) -> dict[str, Any]:
+def _summary(
+    plan: Plan, verify: dict[str, Any] | None, seconds: float, phases: int = 1
+) -> dict[str, Any]:
     p = plan.problem
     out: dict[str, Any] = {
         "part": plan.part.source,
         "study_map": plan.success.label,
-        "captures": len(plan.order),
+        "poses": len(plan.order),  # robot poses
+        "captures": len(plan.order) * phases,  # exposures: every pose under each phase
         "coverage_pct": round(plan.coverage_pct, 4),
         "covered_mm2": round(plan.covered_area_mm2, 3),
         "inspectable_mm2": round(plan.part.inspectable_area_mm2, 3),

@@ -18,6 +18,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from tqdm import tqdm
 
 from cell import config as config_mod
@@ -25,10 +26,10 @@ from cell.compose.build import open_cell
 from cell.compose.shift_world import ShiftOptions, seed_manifest
 from cell.compose.teach import matching_golden, teach
 from cell.packml import Command
-from cell.planning.coverage import covered_faces
+from cell.planning.coverage import covered_faces, inspectable_faces
 from cell.protocols.jsonlines import request
 from cell.recipe.schema import load_recipe
-from cell.results.report import SeededDefect, ShiftPart, write_report
+from cell.results.report import SeededDefect, ShiftPart, SurfaceView, write_report
 from cell.results.store import ResultStore
 from cell.results.timing import headline, stage_timings, table
 from cell.status import CellStatus
@@ -76,7 +77,8 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
         )
     recipe = load_recipe(opts.recipe)
     faces = covered_faces(recipe)
-    manifest = seed_manifest(recipe, opts, faces)
+    seed_faces = inspectable_faces(recipe) if opts.seed_area == "inspectable" else faces
+    manifest = seed_manifest(recipe, opts, seed_faces, faces)
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
     plc_args = ("--parts", "0", "--index-s", "1.0", "--result-timeout-s", "900")
     cell = await open_cell(cfg, twin_args={"plc": plc_args})
@@ -138,6 +140,11 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
 
         mesh = load_mesh(mesh_path(recipe))
         covered_mm2 = float(mesh.area_faces[faces].sum())
+        inspectable = inspectable_faces(recipe)
+        surface = SurfaceView(
+            np.asarray(mesh.vertices), np.asarray(mesh.faces), inspectable, np.asarray(faces)
+        )
+        inspectable_mm2 = float(mesh.area_faces[inspectable].sum())
         camera = cfg.devices["camera"].options
         robot_args = cfg.devices["robot"].twin.args
         settings = {
@@ -146,8 +153,9 @@ async def run_shift(opts: ShiftOptions, progress: bool = True) -> dict[str, Any]
             "robot_speed": _last_value(robot_args, "--speed", 1.0),
             "config": cfg.source,
         }
+        area = {"covered_mm2": covered_mm2, "inspectable_mm2": inspectable_mm2}
         return _report(
-            out, manifest, done, status, recipe, opts, seconds, timing, covered_mm2, settings
+            out, manifest, done, status, recipe, opts, seconds, timing, area, settings, surface
         )
     finally:
         await cell.close()
@@ -168,8 +176,9 @@ def _report(
     opts: ShiftOptions,
     seconds: float,
     timing: list[Any],
-    covered_mm2: float,
+    area: dict[str, float],
     settings: dict[str, Any],
+    surface: SurfaceView | None = None,
 ) -> dict[str, Any]:
     truth = {int(p["serial"]): p["truth"] for p in manifest}
     results = {r.serial: r for r in status.history}
@@ -178,7 +187,9 @@ def _report(
         serial = int(entry["serial"])
         r = results.get(serial)
         seeded = [
-            SeededDefect(d["kind"], d["size_mm"], tuple(d["point_mm"]))
+            SeededDefect(
+                d["kind"], d["size_mm"], tuple(d["point_mm"]), bool(d.get("covered", True))
+            )
             for d in truth.get(serial, {}).get("defects", [])
         ]
         reported = (
@@ -202,15 +213,18 @@ def _report(
         **settings,
         "teach": opts.teach,
         "seconds": round(seconds, 1),
-        # The area the defects were seeded over: what "detected in the covered area" covers.
-        "covered_mm2": round(covered_mm2, 1),
+        # Where the defects were seeded, and how much of the part the recipe covers.
+        "seed_area": opts.seed_area,
+        "covered_mm2": round(area["covered_mm2"], 1),
+        "inspectable_mm2": round(area["inspectable_mm2"], 1),
+        "covered_pct": round(100.0 * area["covered_mm2"] / area["inspectable_mm2"], 2),
         "coverage": (
             f"audited ({recipe.extra['plan']['audit']['faces']})"
             if recipe.extra.get("plan", {}).get("audit")
             else "planner"
         ),
     }
-    path = write_report(parts, out, meta, [t.to_dict() for t in timing])
+    path = write_report(parts, out, meta, [t.to_dict() for t in timing], surface)
     summary = json.loads((out / "summary.json").read_text())
     return {
         **{
@@ -221,11 +235,15 @@ def _report(
                 "nok",
                 "incomplete",
                 "detection_rate",
+                "detection_rate_covered",
                 "false_reject_rate",
                 "mean_cycle_s",
+                "escapes",
+                "escapes_covered",
             )
         },
-        "escapes": summary["escapes"],
+        "seed_area": opts.seed_area,
+        "covered_pct": meta["covered_pct"],
         **headline(timing),
         "report": str(path),
         "options": asdict(opts)

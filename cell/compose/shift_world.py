@@ -57,14 +57,26 @@ class ShiftOptions:
     save_images: bool = True
     config: Path | None = None  # the cell's config (None: the built-in sim cell)
     reuse_golden: bool = True  # a matching golden set in OUT is used instead of a new teach
+    # where defects are seeded: "inspectable" (anywhere on the part's inspectable surface, the
+    # cell's real measure) or "covered" (only where the recipe looks; for diagnosis)
+    seed_area: str = "inspectable"
 
 
 # ----------------------------------------------------------------------------- the world
 
 
-def seed_manifest(recipe: Recipe, opts: ShiftOptions, faces: np.ndarray) -> list[dict[str, Any]]:
+SEED_AREAS = ("inspectable", "covered")
+
+
+def seed_manifest(
+    recipe: Recipe,
+    opts: ShiftOptions,
+    faces: np.ndarray,
+    covered: np.ndarray | None = None,
+) -> list[dict[str, Any]]:
     """The shift's parts: a seeded mix of good parts and parts with one defect of the three
-    kinds, at a random place (area-weighted over the covered faces) and size."""
+    kinds, at a random place (area-weighted over ``faces``) and size. Each defect records
+    whether its face is one the recipe covers (``covered``; all of them where not given)."""
     from cell.planning.parts import load_mesh
 
     mesh = load_mesh(mesh_path(recipe))
@@ -85,6 +97,7 @@ def seed_manifest(recipe: Recipe, opts: ShiftOptions, faces: np.ndarray) -> list
                     "point_mm": [float(x) for x in point],
                     "face": int(faces[k]),
                     "direction": [float(x) for x in t],
+                    "covered": bool(covered is None or np.isin(faces[k], covered)),
                 }
             )
         parts.append({"serial": 1001 + i, "recipe_id": recipe.id, "truth": {"defects": defects}})

@@ -58,3 +58,11 @@ def place_on_face(
     t = np.cross(normal, rng.normal(size=3))
     t /= np.linalg.norm(t) or 1.0
     return point, t
+
+
+def inspectable_faces(recipe: Recipe) -> np.ndarray:
+    """Every inspectable face of the recipe's part (cell.planning.parts.inspectable_mask): where
+    a real line's defects can be, whatever the recipe looks at."""
+    from cell.planning import parts
+
+    return np.flatnonzero(parts.load_part(mesh_path(recipe)).inspectable)

@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 import time
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, assert_never
+
+import numpy as np
 
 from cell.clock import Clock
 from cell.cycle import Defect, Outcome, PartInfo
@@ -208,21 +209,19 @@ class RecipeEngine:
                 raise r
 
     def _defects(self, plan: Plan, records: list[CaptureRecord]) -> list[Defect]:
-        """Blobs of every capture, placed on the part where possible; one defect seen in two
-        captures (closer than merge_distance_mm on the part) is reported once."""
-        merge_mm = plan.recipe.detection.merge_distance_mm
-        out: list[Defect] = []
+        """Blobs of every capture, placed on the part where possible. Blobs closer than
+        merge_distance_mm on the part, directly or through a chain of such blobs (within one
+        capture or across captures), are one defect, reported once at its first blob; the others
+        name it in ``merged_into``."""
+        blobs: list[Defect] = []
         for rec in records:
             if rec.result is None or rec.result.unalignable:
                 continue
             for blob in rec.result.blobs:
                 point: tuple[float, float, float] | None = None
-                merged: int | None = None
                 if self.locate is not None and rec.tcp_pose is not None:
                     point = self.locate(rec.index, rec.tcp_pose, blob.centroid_px)
-                    if point is not None:
-                        merged = _first_within(out, point, merge_mm)
-                out.append(
+                blobs.append(
                     Defect(
                         capture=rec.index,
                         polarity=blob.polarity,
@@ -230,10 +229,12 @@ class RecipeEngine:
                         contrast_dn=float(blob.contrast_dn),
                         centroid_px=(float(blob.centroid_px[0]), float(blob.centroid_px[1])),
                         point_mm=point,
-                        merged_into=merged,
                     )
                 )
-        return out
+        roots = one_place(blobs, plan.recipe.detection.merge_distance_mm)
+        return [
+            d if roots[i] == i else replace(d, merged_into=roots[i]) for i, d in enumerate(blobs)
+        ]
 
     @staticmethod
     def _decide(
@@ -262,18 +263,28 @@ class RecipeEngine:
         return Outcome(Verdict.OK, f"{len(records)} capture(s) clean", details)
 
 
-def _first_within(
-    defects: list[Defect], point: tuple[float, float, float], distance_mm: float
-) -> int | None:
-    """The index of the first distinct, placed defect within ``distance_mm`` of ``point``."""
-    for j, other in enumerate(defects):
-        if (
-            other.distinct
-            and other.point_mm is not None
-            and math.dist(point, other.point_mm) <= distance_mm
-        ):
-            return j
-    return None
+def one_place(defects: list[Defect], distance_mm: float) -> list[int]:
+    """For each defect, the index of the first defect of its place on the part: placed defects
+    within ``distance_mm`` of each other are joined, transitively (single linkage); a defect the
+    locator could not place is a place of its own."""
+    parent = list(range(len(defects)))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    placed = [i for i, d in enumerate(defects) if d.point_mm is not None]
+    if len(placed) > 1:
+        pts = np.asarray([defects[i].point_mm for i in placed], dtype=float)
+        for a, i in enumerate(placed[:-1]):
+            near = np.flatnonzero(np.linalg.norm(pts[a + 1 :] - pts[a], axis=1) <= distance_mm)
+            for b in near:
+                ri, rj = find(i), find(placed[a + 1 + int(b)])
+                if ri != rj:
+                    parent[max(ri, rj)] = min(ri, rj)  # the first defect names the place
+    return [find(i) for i in range(len(defects))]
 
 
 def overlays(record: CycleRecord) -> dict[int, Any]:

@@ -37,6 +37,17 @@ class SeededDefect:
     covered: bool = True
 
 
+@dataclass(frozen=True)
+class SurfaceView:
+    """The part's surface for the escape map: its mesh (mm), its inspectable faces and the faces
+    the recipe covers (face indexes)."""
+
+    vertices_mm: Any  # (V, 3)
+    faces: Any  # (F, 3)
+    inspectable: Any  # face indexes
+    covered: Any  # face indexes
+
+
 @dataclass
 class ShiftPart:
     serial: int
@@ -63,10 +74,15 @@ class ShiftSummary:
     ok: int
     nok: int
     incomplete: int
-    detection_rate: float | None  # seeded defects in the covered area that were found
+    detection_rate: float | None  # seeded defects found, wherever on the part they were
+    detection_rate_covered: float | None  # those on faces the recipe covers
     part_detection_rate: float | None  # defective parts not passed as OK
     false_reject_rate: float | None  # good parts not passed as OK
-    escapes: int  # defective parts passed as OK
+    escapes: int  # seeded defects on parts the cell passed as OK
+    escapes_covered: int  # those of them on faces the recipe covers
+    missed: int  # seeded defects not found (escapes, and rejected parts not matched)
+    seeded: int
+    seeded_covered: int
     mean_cycle_s: float | None
     by_kind: dict[str, tuple[int, int]]  # kind -> (found, seeded)
     by_size: dict[str, tuple[int, int]]
@@ -78,9 +94,14 @@ class ShiftSummary:
             "nok": self.nok,
             "incomplete": self.incomplete,
             "detection_rate": self.detection_rate,
+            "detection_rate_covered": self.detection_rate_covered,
             "part_detection_rate": self.part_detection_rate,
             "false_reject_rate": self.false_reject_rate,
             "escapes": self.escapes,
+            "escapes_covered": self.escapes_covered,
+            "missed": self.missed,
+            "seeded": self.seeded,
+            "seeded_covered": self.seeded_covered,
             "mean_cycle_s": self.mean_cycle_s,
             "by_kind": {k: {"found": f, "seeded": n} for k, (f, n) in self.by_kind.items()},
             "by_size": {k: {"found": f, "seeded": n} for k, (f, n) in self.by_size.items()},
@@ -104,16 +125,19 @@ def _size_bin(size_mm: float) -> str:
 
 def summarise(parts: list[ShiftPart], match_mm: float = 1.5) -> ShiftSummary:
     counts = Counter(p.verdict_text for p in parts)
-    seeded = found = 0
+    seeded = found = seeded_cov = found_cov = escapes = escapes_cov = 0
     by_kind: dict[str, list[int]] = {}
     by_size: dict[str, list[int]] = {}
     for p in parts:
         for d in p.seeded:
-            if not d.covered:
-                continue
             hit = _found(d, p, match_mm)
             seeded += 1
             found += hit
+            seeded_cov += d.covered
+            found_cov += hit and d.covered
+            passed = p.verdict == "OK"
+            escapes += passed
+            escapes_cov += passed and d.covered
             for table, key in ((by_kind, d.kind), (by_size, _size_bin(d.size_mm))):
                 row = table.setdefault(key, [0, 0])
                 row[0] += hit
@@ -127,9 +151,14 @@ def summarise(parts: list[ShiftPart], match_mm: float = 1.5) -> ShiftSummary:
         nok=counts["NOK"],
         incomplete=counts["INCOMPLETE"],
         detection_rate=found / seeded if seeded else None,
+        detection_rate_covered=found_cov / seeded_cov if seeded_cov else None,
         part_detection_rate=(sum(p.verdict != "OK" for p in bad) / len(bad)) if bad else None,
         false_reject_rate=(sum(p.verdict != "OK" for p in good) / len(good)) if good else None,
-        escapes=sum(p.verdict == "OK" for p in bad),
+        escapes=escapes,
+        escapes_covered=escapes_cov,
+        missed=seeded - found,
+        seeded=seeded,
+        seeded_covered=seeded_cov,
         mean_cycle_s=sum(cycles) / len(cycles) if cycles else None,
         by_kind={k: (v[0], v[1]) for k, v in sorted(by_kind.items())},
         by_size={k: (v[0], v[1]) for k, v in sorted(by_size.items())},
@@ -179,6 +208,74 @@ def _figures(parts: list[ShiftPart], s: ShiftSummary, out: Path) -> list[str]:
     return names
 
 
+def _escape_map(parts: list[ShiftPart], surface: SurfaceView, out: Path) -> str:
+    """The part seen from above (its z axis), covered faces shaded, with every seeded defect:
+    found (green), escaped on a covered face (orange), escaped where the recipe does not look
+    (red), missed on a rejected part (purple)."""
+    import numpy as np
+    from matplotlib.collections import PolyCollection
+
+    v = np.asarray(surface.vertices_mm, float)
+    f = np.asarray(surface.faces, int)
+    covered = np.zeros(len(f), bool)
+    covered[np.asarray(surface.covered, int)] = True
+    inspectable = np.zeros(len(f), bool)
+    inspectable[np.asarray(surface.inspectable, int)] = True
+    # draw low faces first so the top surface stays on top in the projection
+    order = np.argsort(v[f][:, :, 2].mean(axis=1))
+    colours = np.where(covered, "#9bc99b", np.where(inspectable, "#d9d9d9", "#f4f4f4"))
+    fig, ax = plt.subplots(figsize=(7.5, 7.5))
+    ax.add_collection(
+        PolyCollection(
+            v[f[order]][:, :, :2],
+            facecolors=colours[order],
+            edgecolors="none",
+            linewidths=0,
+        )
+    )
+    groups: dict[str, tuple[list[Any], str, str]] = {
+        "found": ([], "o", "tab:green"),
+        "escaped, covered face": ([], "X", "tab:orange"),
+        "escaped, not covered": ([], "X", "tab:red"),
+        "missed on a rejected part": ([], "^", "tab:purple"),
+    }
+    for p in parts:
+        for d in p.seeded:
+            if _found(d, p, 1.5):
+                key = "found"
+            elif p.verdict == "OK":
+                key = "escaped, covered face" if d.covered else "escaped, not covered"
+            else:
+                key = "missed on a rejected part"
+            groups[key][0].append(d.point_mm[:2])
+    for label, (pts, marker, colour) in groups.items():
+        if pts:
+            xy = np.asarray(pts)
+            ax.scatter(
+                xy[:, 0],
+                xy[:, 1],
+                marker=marker,
+                c=colour,
+                s=60,
+                label=f"{label} ({len(pts)})",
+                edgecolors="black",
+                linewidths=0.5,
+                zorder=3,
+            )
+    ax.set_xlim(v[:, 0].min() - 1, v[:, 0].max() + 1)
+    ax.set_ylim(v[:, 1].min() - 1, v[:, 1].max() + 1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title("seeded defects on the part (green faces: covered by the recipe; grey: not)")
+    if any(pts for pts, _, _ in groups.values()):
+        ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "escapes.png", dpi=110)
+    plt.close(fig)
+    return "escapes.png"
+
+
 def _pct(x: float | None) -> str:
     return "n/a" if x is None else f"{100 * x:.1f}%"
 
@@ -214,12 +311,16 @@ def write_report(
     out: Path,
     meta: dict[str, Any],
     timing: list[dict[str, Any]] | None = None,
+    surface: SurfaceView | None = None,
 ) -> Path:
     """Write DIR/report.html, DIR/shift.png and DIR/summary.json; returns the HTML path.
-    ``timing``: :meth:`cell.results.timing.StageTiming.to_dict` rows, if known."""
+    ``timing``: :meth:`cell.results.timing.StageTiming.to_dict` rows, if known; ``surface``:
+    the part's mesh and covered faces, for the escape map (DIR/escapes.png)."""
     out.mkdir(parents=True, exist_ok=True)
     s = summarise(parts)
     figures = _figures(parts, s, out)
+    if surface is not None:
+        figures.append(_escape_map(parts, surface, out))
     summary = {**s.to_dict(), "meta": meta}
     if timing is not None:
         summary["timing_per_capture"] = timing
@@ -251,9 +352,10 @@ tr.INCOMPLETE td{{background:#ffd}} .big td{{font-size:1.2em}}</style></head><bo
 <table class="big">
 <tr><td>parts</td><td>{s.parts}</td></tr>
 <tr><td>OK / NOK / INCOMPLETE</td><td>{s.ok} / {s.nok} / {s.incomplete}</td></tr>
-<tr><td>seeded defects detected (covered area)</td><td>{_pct(s.detection_rate)}</td></tr>
+<tr><td>seeded defects detected, anywhere on the part</td><td>{_pct(s.detection_rate)} ({s.seeded - s.missed} of {s.seeded})</td></tr>
+<tr><td>seeded defects detected on faces the recipe covers</td><td>{_pct(s.detection_rate_covered)} (of {s.seeded_covered})</td></tr>
 <tr><td>defective parts rejected</td><td>{_pct(s.part_detection_rate)}</td></tr>
-<tr><td>escapes (defective part passed OK)</td><td>{s.escapes}</td></tr>
+<tr><td>escapes (seeded defects on parts passed OK)</td><td>{s.escapes} ({s.escapes_covered} on covered faces)</td></tr>
 <tr><td>false-reject rate (good parts rejected)</td><td>{_pct(s.false_reject_rate)}</td></tr>
 <tr><td>mean cycle time</td><td>{"n/a" if s.mean_cycle_s is None else f"{s.mean_cycle_s:.2f} s"}</td></tr>
 </table>
