@@ -6,8 +6,9 @@ VENV=${1:-.venv}
 cd "$(dirname "$0")/.."
 
 # Debian packages: EGL + Mesa llvmpipe for headless pyrender, libLLVM 19 for Mitsuba's LLVM
-# backend (bookworm's default libLLVM 15 aborts inside Dr.Jit), socat for tests of the serial twin.
-DEBS=(libegl1 libgl1-mesa-dri libgles2 libllvm19 socat)
+# backend (bookworm's default libLLVM 15 aborts inside Dr.Jit), socat for tests of the serial twin,
+# chromium for the HMI's browser tests (Playwright drives it; its own browser download is not used).
+DEBS=(libegl1 libgl1-mesa-dri libgles2 libllvm19 socat chromium)
 missing=()
 for p in "${DEBS[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

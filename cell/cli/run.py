@@ -8,11 +8,16 @@ import asyncio
 import json
 import signal
 import sys
+from typing import TYPE_CHECKING, Any
 
 from cell import compose, config
 from cell.operator_port import OPERATOR_COMMANDS, operator_server
 from cell.packml import Command
 from cell.protocols.jsonlines import request
+
+if TYPE_CHECKING:  # the HMI loads only with --hmi
+    from cell.hmi import HmiServer
+    from cell.results.store import ResultStore
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,6 +26,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--operator-port", type=int, default=15000, help="operator port (0 = free)")
     p.add_argument("--start", action="store_true", help="reset and start at once (auto start)")
     p.add_argument("--data", default=None, help="the cell's data folder (default: the config's)")
+    p.add_argument(
+        "--hmi",
+        metavar="HOST:PORT",
+        default=None,
+        help="serve the operator HMI in the browser there (port 0 = a free one; docs/hmi.md)",
+    )
     p.add_argument(
         "--check",
         action="store_true",
@@ -42,8 +53,15 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.check:
         return _check(cfg)
+    hmi = None
+    if args.hmi is not None:
+        try:
+            hmi = _address(args.hmi)
+        except ValueError as exc:
+            print(f"cell run: --hmi {args.hmi}: {exc}", file=sys.stderr)
+            return 2
     try:
-        return asyncio.run(_run(cfg, args.operator_port, args.start))
+        return asyncio.run(_run(cfg, args.operator_port, args.start, hmi))
     except config.ConfigError as exc:
         print(f"cell run: {exc}", file=sys.stderr)
         return 2
@@ -63,7 +81,51 @@ def _check(cfg: config.CellConfig) -> int:
     return 0
 
 
-async def _run(cfg: config.CellConfig, port: int, start: bool) -> int:
+def _address(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or int(port) > 65535:
+        raise ValueError("expected HOST:PORT, e.g. 127.0.0.1:8080 (port 0 = a free one)")
+    return host, int(port)
+
+
+async def _start_hmi(
+    cfg: config.CellConfig, cell: compose.Cell, address: tuple[str, int]
+) -> tuple[HmiServer, ResultStore | None]:
+    """The HMI beside the operator port, on the cell's results store (its own when it inspects;
+    else the data folder's, read-only, where one exists)."""
+    from cell.hmi import HmiServer, UserStore, devices_of
+    from cell.results.store import ResultStore
+
+    assert cell.controller is not None
+    store, reader = cell.store, None
+    if store is None and (cfg.data_dir / "store" / "results.sqlite").exists():
+        reader = ResultStore(cfg.data_dir / "store")
+        reader.open_for_reading()
+        store = reader
+    password = UserStore.in_data_dir(cfg.data_dir).ensure_first_admin()
+    if password is not None:
+        print(
+            f"cell run: HMI first start: user 'admin', password {password} (shown this once; "
+            f"add users with: cell users add NAME --role R --data {cfg.data_dir})",
+            file=sys.stderr,
+            flush=True,
+        )
+    hmi = HmiServer(
+        cell.controller,
+        cfg.data_dir,
+        devices_of(cfg),
+        cell_name=cfg.cell.name,
+        store=store,
+        host=address[0],
+        port=address[1],
+    )
+    await hmi.start()
+    return hmi, reader
+
+
+async def _run(
+    cfg: config.CellConfig, port: int, start: bool, hmi_at: tuple[str, int] | None = None
+) -> int:
     cell = await compose.build_cell(cfg, auto_start=start)
     assert cell.controller is not None
     problems: dict[int, list[str]] = getattr(cell.inspector, "problems", dict)()
@@ -75,19 +137,29 @@ async def _run(cfg: config.CellConfig, port: int, start: bool) -> int:
         )
     server = operator_server(cell.controller, port=port)
     await server.start()
-    print(
-        json.dumps(
-            {
-                "controller": cfg.cell.name,
-                "operator": server.address,
-                "data": str(cfg.data_dir),
-                "inspects": cell.inspects,
-                "simulated": [n for n in cfg.devices if cfg.is_simulated(n)],
-                "twins": {n: t.info for n, t in cell.twins.items()},
-            }
-        ),
-        flush=True,
-    )
+    hmi: HmiServer | None = None
+    reader: ResultStore | None = None
+    if hmi_at is not None:
+        try:
+            hmi, reader = await _start_hmi(cfg, cell, hmi_at)
+        except OSError as exc:
+            print(
+                f"cell run: cannot serve the HMI at {hmi_at[0]}:{hmi_at[1]}: {exc}", file=sys.stderr
+            )
+            await server.close()
+            await cell.close()
+            return 2
+    first: dict[str, Any] = {
+        "controller": cfg.cell.name,
+        "operator": server.address,
+        "data": str(cfg.data_dir),
+        "inspects": cell.inspects,
+        "simulated": [n for n in cfg.devices if cfg.is_simulated(n)],
+        "twins": {n: t.info for n, t in cell.twins.items()},
+    }
+    if hmi is not None:
+        first["hmi"] = hmi.url
+    print(json.dumps(first), flush=True)
     loop = asyncio.get_running_loop()
     controller = cell.controller
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -97,6 +169,10 @@ async def _run(cfg: config.CellConfig, port: int, start: bool) -> int:
     try:
         await controller.run()
     finally:
+        if hmi is not None:
+            await hmi.close()
+        if reader is not None:
+            reader.close()
         await server.close()
         await cell.close()
     return 0

@@ -47,6 +47,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cell.cli.twin",
     "cell.cli.demo",
     "cell.cli.run",
+    "cell.cli.users",
     "cell.cli.teach",
     "cell.cli.results",
     "cell.cli.line",
