@@ -359,3 +359,18 @@ def test_cell_users_add_reads_the_password_from_stdin(tmp_path, monkeypatch, cap
     assert main(["users", "add", "erik", "--role", "admin", "--data", str(tmp_path)]) == 2
     assert main(["users", "list", "--data", str(tmp_path)]) == 0
     assert "erik\tengineer" in capsys.readouterr().out
+
+
+async def test_without_a_store_results_are_this_runs_history(rig):
+    plc, ctl = rig.plc, rig.ctl
+    from fakes import run_part, start
+
+    await start(ctl)
+    await run_part(plc, ctl, serial=5)
+    async with client(rig, "olga") as c:
+        body = await (await c.get("/api/parts")).json()
+        assert body["source"] == "history"
+        assert [(p["serial"], p["verdict"]) for p in body["parts"]] == [(5, "OK")]
+        assert (await c.get("/api/parts?since=1")).status == 400  # no wall-clock times there
+        assert (await c.get("/api/parts.csv")).status == 404
+        assert (await (await c.get("/api/parts/last")).json())["stored"] is None

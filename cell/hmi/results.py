@@ -32,7 +32,7 @@ def history_dict(r: PartResult, index: int) -> dict[str, Any]:
         "verdict": r.verdict.value,
         "reason": r.reason,
         "cycle_s": r.cycle_s,
-        "finished_at": r.finished_at,
+        "finished_at": None,  # the controller's clock is monotonic, not the time of day
     }
 
 
@@ -83,9 +83,11 @@ class Results:
                 if len(out) >= limit:
                     break
             return out
+        if since is not None or until is not None:
+            raise ValueError("a time filter needs the results store (this cell has none)")
         for i in range(len(self._history) - 1, -1, -1):
             r = self._history[i]
-            if _matches(verdict, serial, since, until, r.verdict.value, r.serial, r.finished_at):
+            if _matches(verdict, serial, None, None, r.verdict.value, r.serial, None):
                 out.append(history_dict(r, i))
             if len(out) >= limit:
                 break

@@ -14,6 +14,11 @@ const el = (tag, attrs = {}, ...children) => {
   return e;
 };
 const fmtTime = (t) => (t ? new Date(t * 1000).toLocaleString() : "");
+const fmtClock = (t) => {  // today: the time alone; before: date and time
+  if (!t) return "";
+  const d = new Date(t * 1000);
+  return d.toDateString() === new Date().toDateString() ? d.toLocaleTimeString() : d.toLocaleString();
+};
 const fmtNum = (v, d = 2) => (v === null || v === undefined ? "-" : Number(v).toFixed(d));
 
 let session = null;
@@ -106,12 +111,12 @@ function alarmRows(view) {
       const r = await api("/api/alarms/ack", { code: a.code });
       say("ack-msg", r.ok ? `${a.name} acknowledged` : r.data.error, !r.ok);
     };
-    const acked = a.acknowledged_at ? ` · ack ${a.acknowledged_by} ${fmtTime(a.acknowledged_at)}` : "";
+    const acked = a.acknowledged_at ? ` by ${a.acknowledged_by} ${fmtClock(a.acknowledged_at)}` : "";
     body.append(el("tr", { class: `p${a.priority} ${a.state}`, "data-testid": "alarm-row", "data-alarm": a.name },
       el("td", { text: a.priority_name }),
       el("td", { text: `${a.name}: ${a.text}` }),
       el("td", { text: a.state.replace("_", " ") + acked }),
-      el("td", { text: fmtTime(a.raised_at) }),
+      el("td", { text: fmtClock(a.raised_at) }),
       el("td", {}, btn)));
   }
 }
@@ -157,7 +162,7 @@ function linkText(target, link) {
   if (!link.configured) { target.append(el("span", { class: "muted", text: "not in this cell" })); }
   else if (link.up === true) target.append(el("span", { text: "UP" }));
   else if (link.up === false) target.append(el("span", { class: "bad", text: "DOWN" }));
-  else target.append(el("span", { class: "muted", text: `${link.backend} (no link report)` }));
+  else target.append(el("span", { class: "muted", text: "no link report" }));
   if (link.simulated) target.append(el("span", { class: "tag", text: "SIMULATED" }));
   target.dataset.up = String(link.up);
 }
@@ -243,7 +248,7 @@ async function results() {
   const body = $("results");
   body.replaceChildren();
   for (const p of r.data.parts) {
-    const idCell = p.id === null ? el("td", { text: "-" }) : el("td", {}, el("a", { href: `/results/${p.id}`, text: String(p.id) }));
+    const idCell = p.id === null ? el("td", { text: `run #${p.run_index + 1}` }) : el("td", {}, el("a", { href: `/results/${p.id}`, text: String(p.id) }));
     body.append(el("tr", { "data-testid": "result-row", "data-verdict": p.verdict || "" }, idCell,
       el("td", { text: String(p.serial) }), el("td", { text: String(p.recipe_id) }),
       el("td", { text: fmtTime(p.finished_at) }),
@@ -307,7 +312,7 @@ async function audit() {
   for (const e of r.data.entries || []) {
     const { time, user, role, action, ...rest } = e;
     body.append(el("tr", {}, el("td", { text: fmtTime(time) }), el("td", { text: user }), el("td", { text: role }),
-      el("td", { text: action }), el("td", { text: JSON.stringify(rest) })));
+      el("td", { text: action }), el("td", { text: Object.keys(rest).length ? JSON.stringify(rest) : "" })));
   }
 }
 

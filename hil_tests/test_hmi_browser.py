@@ -1,0 +1,310 @@
+"""The operator HMI in a real Chromium (Debian's package, driven by Playwright) against
+``cell run --hmi`` on the backbone cell: the PLC and screen twins as their own processes on the
+real wire (no camera or robot, so every part is INCOMPLETE). Log in, start the line, watch
+verdicts arrive, acknowledge the alarm of an e-stop pressed on the PLC twin, and an operator
+refused an engineer's page. ``HMI_SCREENSHOTS=DIR`` saves each page as a PNG (docs/hmi/)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = "/usr/bin/chromium"
+PASSWORD = "line-shift-1"
+SHOTS = os.environ.get("HMI_SCREENSHOTS")
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian's chromium is not installed"),
+]
+sync_api = pytest.importorskip("playwright.sync_api")
+expect = sync_api.expect
+WAIT_MS = 20_000  # every wait for the page is bounded
+
+
+def shot(page, name: str) -> None:
+    if SHOTS:
+        Path(SHOTS).mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(Path(SHOTS) / f"{name}.png"))
+
+
+@pytest.fixture(scope="module")
+def cell_run(tmp_path_factory) -> Iterator[dict]:
+    """``cell run --hmi 127.0.0.1:0`` on the backbone cell feeding 3 parts; users made first."""
+    from cell.hmi import Role, UserStore
+
+    tmp = tmp_path_factory.mktemp("hmi")
+    data = yaml.safe_load((ROOT / "cell" / "data" / "backbone-cell.yaml").read_text())
+    data["recipes_dir"] = str(ROOT / "recipes")
+    data["data_dir"] = str(tmp / "data")
+    data["devices"]["plc"]["twin"]["args"] = ["--parts", "3", "--index-s", "0.5"]
+    config = tmp / "cell.yaml"
+    config.write_text(yaml.safe_dump(data))
+    users = UserStore.in_data_dir(tmp / "data")
+    users.add("olga", Role.OPERATOR, PASSWORD)
+    users.add("erik", Role.ENGINEER, PASSWORD)
+    cmd = [sys.executable, "-m", "cell", "run", "--config", str(config)]
+    cmd += ["--operator-port", "0", "--hmi", "127.0.0.1:0"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert proc.stdout is not None
+    try:
+        first = json.loads(proc.stdout.readline())  # blocks until the cell is up (or exits)
+        assert first["hmi"].startswith("http://127.0.0.1:")
+        yield first
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+        proc.stdout.close()
+
+
+@pytest.fixture
+def browser() -> Iterator[object]:
+    """One Chromium per test: Playwright's sync API keeps its own event loop running while it is
+    open, which must not span the asyncio fixtures of other tests (conftest's task check)."""
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"], headless=True)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+def log_in(browser, base: str, user: str, screenshot: str | None = None):
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    page = context.new_page()
+    page.set_default_timeout(WAIT_MS)
+    page.goto(base + "/")
+    expect(page).to_have_url(base + "/login")
+    page.get_by_test_id("login-username").fill(user)
+    page.get_by_test_id("login-password").fill(PASSWORD)
+    if screenshot:
+        shot(page, screenshot)
+    page.get_by_test_id("login-submit").click()
+    expect(page).to_have_url(base + "/")
+    return page
+
+
+def control(address: str, cmd: str) -> dict:
+    """One request to a twin's JSON-lines control port (blocking: Playwright's loop is running)."""
+    host, port = address.rsplit(":", 1)
+    with socket.create_connection((host, int(port)), timeout=5.0) as sock:
+        sock.sendall(json.dumps({"cmd": cmd}).encode() + b"\n")
+        answer = sock.makefile("rb").readline()
+    return dict(json.loads(answer))
+
+
+def test_operator_starts_the_line_and_verdicts_arrive(cell_run, browser):
+    base = cell_run["hmi"]
+    page = log_in(browser, base, "olga", screenshot="login")
+    state = page.get_by_test_id("packml-state")
+    expect(state).to_have_text("STOPPED")
+    expect(page.get_by_test_id("cmd-start")).to_be_disabled()
+    expect(page.get_by_test_id("link-plc")).to_contain_text("UP")
+    expect(page.get_by_test_id("link-plc")).to_contain_text("SIMULATED")
+    expect(page.get_by_test_id("link-screen")).to_contain_text("SIMULATED")
+    expect(page.get_by_test_id("link-robot")).to_contain_text("not in this cell")
+    expect(page.get_by_test_id("link-camera")).to_contain_text("not in this cell")
+    shot(page, "overview-stopped")
+    page.get_by_test_id("cmd-reset").click()
+    expect(state).to_have_text("IDLE")
+    page.get_by_test_id("cmd-start").click()
+    expect(state).to_have_text("EXECUTE")
+    expect(page.get_by_test_id("cmd-start")).to_be_disabled()
+    expect(page.get_by_test_id("cmd-stop")).to_be_enabled()
+    processed = page.get_by_test_id("counter-processed")
+    expect(processed).to_have_text(re.compile(r"^[23]$"), timeout=30_000)  # 3 parts fed
+    expect(page.get_by_test_id("last-verdict")).to_have_text("INCOMPLETE")
+    expect(page.get_by_test_id("last-reason")).to_contain_text("Why incomplete")
+    expect(processed).to_have_text("3", timeout=30_000)  # the twin feeds no more
+    status = page.request.get(base + "/api/status").json()  # the page shows the store
+    assert status["counters"] == {"inspected": 3, "ok": 0, "nok": 0, "incomplete": 3}
+    assert status["last_result"]["verdict"] == "INCOMPLETE"
+    expect(page.get_by_test_id("counter-defective")).to_have_text("3")
+    shot(page, "overview")
+    page.goto(base + "/results")
+    rows = page.get_by_test_id("result-row")
+    expect(rows.first).to_be_visible()
+    expect(rows).to_have_count(3)
+    assert all(v == "INCOMPLETE" for v in rows.evaluate_all("rs => rs.map(r => r.dataset.verdict)"))
+    shot(page, "results")
+    page.context.close()
+
+
+def test_an_estop_alarm_from_the_plc_twin_is_acknowledged(cell_run, browser):
+    base, plc = cell_run["hmi"], cell_run["twins"]["plc"]["control"]
+    page = log_in(browser, base, "olga")
+    control(plc, "estop")
+    try:
+        expect(page.get_by_test_id("packml-state")).to_have_text("ABORTED")
+        row = page.get_by_test_id("alarm-list").locator("tr[data-alarm=ESTOP]")
+        expect(row).to_contain_text("active unack")
+        expect(page.get_by_test_id("alarm-banner")).to_contain_text("ESTOP")
+        expect(page.get_by_test_id("interlock-estop")).to_contain_text("TRIPPED")
+        expect(page.get_by_test_id("cmd-clear")).to_be_enabled()
+        expect(page.get_by_test_id("cmd-start")).to_be_disabled()
+        shot(page, "overview-estop-alarm")
+        row.get_by_test_id("alarm-ack").click()
+        expect(row).to_contain_text("active ack")
+        expect(row).to_contain_text("olga")
+        expect(row.get_by_test_id("alarm-ack")).to_be_disabled()
+        alarms = page.request.get(base + "/api/status").json()["alarms"]
+        assert [(a["name"], a["acknowledged"]) for a in alarms if a["name"] == "ESTOP"] == [
+            ("ESTOP", True)
+        ]
+    finally:
+        control(plc, "estop_release")
+    page.get_by_test_id("cmd-clear").click()
+    expect(page.get_by_test_id("packml-state")).to_have_text("STOPPED")
+    expect(page.get_by_test_id("alarm-list").locator("tr[data-alarm=ESTOP]")).to_have_count(0)
+    page.goto(base + "/alarms")
+    expect(page.locator("#alarm-history")).to_contain_text("ESTOP")
+    shot(page, "alarms")
+    page.context.close()
+
+
+def test_an_operator_is_refused_what_an_engineer_may_do(cell_run, browser):
+    base = cell_run["hmi"]
+    page = log_in(browser, base, "olga")
+    expect(page.locator("#nav-audit")).to_be_hidden()
+    assert page.request.get(base + "/api/audit").status == 403
+    assert page.goto(base + "/audit").status == 403
+    page.context.close()
+    page = log_in(browser, base, "erik")
+    page.goto(base + "/audit")
+    log = page.get_by_test_id("audit-list")
+    expect(log).to_contain_text("olga")  # her login, just before
+    expect(log).to_contain_text("erik")
+    shot(page, "audit")
+    page.context.close()
+
+
+# ---------------------------------------------------------------------- a part with captures
+class _ServedHmi:
+    """An in-process HMI on the Fake controller and a results store with captures, served from
+    a thread's event loop (the backbone cell stores nothing)."""
+
+    def __init__(self, data_dir: Path) -> None:
+        self.data_dir = data_dir
+        self.loop = asyncio.new_event_loop()
+        self.ready = threading.Event()
+        self.url = ""
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.stop = asyncio.Event()
+
+    def _serve(self) -> None:
+        self.loop.run_until_complete(self._main())
+        self.loop.close()
+
+    async def _main(self) -> None:
+        sys.path.insert(0, str(ROOT / "tests"))
+        from fakes import make, run_part, start
+
+        from cell.hmi import DeviceInfo, HmiServer, Role, UserStore
+        from cell.status import Verdict
+
+        UserStore.in_data_dir(self.data_dir).add("olga", Role.OPERATOR, PASSWORD)
+        store = _store_with_captures(self.data_dir / "store")
+        plc, ctl = make(Verdict.NOK)
+        devices = [DeviceInfo(n, "sim", True) for n in ("plc", "screen", "robot", "camera")]
+        hmi = HmiServer(ctl, self.data_dir, devices, cell_name="sim-cell", store=store)
+        await hmi.start()
+        await start(ctl)
+        await run_part(plc, ctl, serial=12)
+        self.url = hmi.url
+        self.ready.set()
+        await self.stop.wait()
+        await hmi.close()
+        store.close()
+
+
+def _store_with_captures(folder: Path):
+    from cell.cycle import CaptureOutcome, Defect
+    from cell.results.store import ResultStore
+
+    store = ResultStore(folder)
+    store.open()
+    yy, xx = np.mgrid[0:240, 0:320]
+    for serial, verdict in ((11, "OK"), (12, "NOK")):
+        pid = store.begin_part(serial, 1, "emblem-demo", 1, "emblem-demo-v1")
+        for i in range(2):
+            img = ((np.sin(xx / (6 + 3 * i)) * np.sin(yy / 9) + 1) * 100).astype(np.uint8)
+            path = store.save_image(pid, f"capture-{i}", np.dstack([img] * 3))
+            overlay = None
+            if verdict == "NOK" and i == 1:
+                marked = np.dstack([img] * 3)
+                marked[100:130, 150:153] = marked[100:130, 180:183] = (255, 0, 0)
+                marked[100:103, 150:183] = marked[127:130, 150:183] = (255, 0, 0)
+                overlay = store.save_image(pid, f"capture-{i}-overlay", marked)
+            cid = store.add_capture(
+                pid,
+                i,
+                yaw_deg=30.0 * i,
+                pitch_deg=35.0,
+                image_path=path,
+                overlay_path=overlay,
+                dx_px=0.4,
+                dy_px=-0.2,
+                quality=0.97,
+                outcome=CaptureOutcome.DEFECT if overlay else CaptureOutcome.CLEAN,
+                reason="1 blob" if overlay else "",
+            )
+            if overlay:
+                store.add_defect(
+                    pid, cid, Defect(i, "dark", 85, 31.0, (166.0, 115.0), (12.0, -8.5, 3.1))
+                )
+        store.finish_part(pid, verdict, "1 defect" if verdict == "NOK" else "clean", 3.7)
+    return store
+
+
+@pytest.fixture
+def served(tmp_path) -> Iterator[_ServedHmi]:
+    s = _ServedHmi(tmp_path)
+    s.thread.start()
+    try:
+        assert s.ready.wait(20), "the in-process HMI did not start"
+        yield s
+    finally:
+        s.loop.call_soon_threadsafe(s.stop.set)
+        s.thread.join(20)
+
+
+def test_a_parts_detail_page_shows_its_captures_and_defects(served, browser):
+    page = log_in(browser, served.url, "olga")
+    expect(page.get_by_test_id("last-verdict")).to_have_text("NOK")
+    expect(page.locator("#last-captures img")).to_have_count(2)  # the store's part, serial 12
+    shot(page, "overview-last-part-nok")
+    page.goto(served.url + "/results")
+    page.get_by_test_id("filter-verdict").select_option("NOK")
+    page.locator("#filters button").click()
+    expect(page.get_by_test_id("result-row")).to_have_count(1)
+    page.get_by_test_id("result-row").locator("a").click()
+    expect(page.get_by_test_id("part-verdict")).to_have_text("NOK")
+    imgs = page.locator("#part-captures img")
+    expect(imgs).to_have_count(2)
+    page.wait_for_function(
+        "() => [...document.querySelectorAll('#part-captures img')].every(i => i.naturalWidth > 0)"
+    )
+    expect(page.locator("#part-defects tr")).to_have_count(1)
+    expect(page.locator("#drawing circle")).to_have_count(1)
+    shot(page, "part-detail")
+    csv = page.request.get(served.url + "/api/parts.csv")
+    assert csv.status == 200 and len(csv.text().splitlines()) == 3
+    page.context.close()
