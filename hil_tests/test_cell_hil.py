@@ -144,3 +144,29 @@ async def test_estop_and_door_interlocks(tmp_path):
         assert all(r.verdict is not Verdict.OK for r in cell.status.history)
         parts = (await request(control, "log"))["parts"]
         assert all(p.get("bin") != "ok" for p in parts)
+
+
+async def test_a_frozen_plc_heartbeat_aborts_until_an_operator_clears_it(tmp_path):
+    """The PLC twin's heartbeat stops counting (fault freeze_heartbeat) while everything else
+    answers: the cell raises PLC_HEARTBEAT_LOST and aborts; nothing clears it by itself; once
+    it counts again an operator's Clear and Reset bring the cell back (issue 19)."""
+    cfg = sim_config(slow_recipes(tmp_path, settle_s=0.5))
+    async with running_cell(cfg, parts=50) as (cell, _):
+        control = str(cell.twins["plc"].info["control"])
+        await wait_for(lambda: cell.controller.packml.state is State.EXECUTE, 20, "running")
+        await asyncio.sleep(1.0)
+        assert not cell.status.has_alarm(AlarmCode.PLC_HEARTBEAT_LOST)
+        answer = await request(control, "fault", name="freeze_heartbeat")
+        assert answer["faults"]["freeze_heartbeat"] is True
+        await wait_for(lambda: cell.status.has_alarm(AlarmCode.PLC_HEARTBEAT_LOST), 15, "the alarm")
+        await wait_for(lambda: cell.controller.packml.state is State.ABORTED, 10, "abort")
+        await asyncio.sleep(0.5)
+        assert cell.controller.packml.state is State.ABORTED
+        assert all(r.verdict is not Verdict.OK for r in cell.status.history)
+        await request(control, "clear_faults")
+        await request(control, "reset")  # Clear
+        await wait_for(lambda: cell.controller.packml.state is State.STOPPED, 10, "cleared")
+        await asyncio.sleep(1.0)  # the twin's reset pulse lasts 0.5 s: let it fall first
+        await request(control, "reset")  # Reset; auto start follows
+        await wait_for(lambda: cell.controller.packml.state is State.EXECUTE, 10, "running")
+        assert not cell.status.has_alarm(AlarmCode.PLC_HEARTBEAT_LOST)

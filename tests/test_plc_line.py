@@ -229,6 +229,28 @@ def test_plc_heartbeat_counts_every_half_second() -> None:
     assert rig.line.inputs().heartbeat == start + 4
 
 
+def test_the_heartbeat_is_as_fresh_as_the_read_not_the_last_scan() -> None:
+    """A scan loop starved by a busy host must not look like a frozen PLC (issue 19)."""
+    rig = Rig()
+    rig.run(0.1)
+    start = rig.line.inputs().heartbeat
+    now = rig.clock.now_s()
+    assert rig.line.inputs(now + 2.0).heartbeat == start + 4  # no scan for 2 s
+    assert rig.line.inputs(now - 1.0).heartbeat == start  # never behind the last scan
+
+
+def test_a_frozen_heartbeat_stays_until_it_counts_again() -> None:
+    rig = Rig()
+    rig.run(1.0)
+    rig.line.freeze_heartbeat()
+    stuck = rig.line.inputs().heartbeat
+    rig.run(3.0)
+    assert rig.line.inputs(rig.clock.now_s() + 5).heartbeat == stuck
+    rig.line.freeze_heartbeat(False)
+    assert rig.line.inputs().heartbeat == stuck + 6
+    assert [e["event"] for e in rig.line.events][-2:] == ["heartbeat_frozen", "heartbeat_counting"]
+
+
 def test_the_cell_heartbeat_is_watched_once_it_has_toggled() -> None:
     rig = Rig()
     rig.run(5.0)  # never toggled: nothing to report yet

@@ -71,6 +71,7 @@ class Line:
         self.config = config or LineConfig()
         self.cell = PlcOutputs()  # what the cell last wrote
         self.never_ack = False  # fault: latch results but never raise result_ack
+        self.frozen_heartbeat: int | None = None  # fault: the heartbeat register stuck here
         self.estop_ok = True
         self.door_closed = True
         self.halted = False  # after an e-stop, until the operator's reset
@@ -291,10 +292,24 @@ class Line:
 
     @property
     def heartbeat(self) -> int:
-        return int((self._now - self._t0) / self.config.heartbeat_period_s) & 0xFFFF
+        return self.heartbeat_at(self._now)
 
-    def inputs(self) -> PlcInputs:
-        """What the PLC serves to the cell now."""
+    def heartbeat_at(self, now_s: float) -> int:
+        """The heartbeat register at ``now_s``: a free-running count of the PLC's own clock,
+        so a read served between scans is as fresh as the clock (a twin whose scan loop is
+        starved by a busy host does not look frozen); stuck where ``frozen_heartbeat`` says."""
+        if self.frozen_heartbeat is not None:
+            return self.frozen_heartbeat
+        return int((max(now_s, self._now) - self._t0) / self.config.heartbeat_period_s) & 0xFFFF
+
+    def freeze_heartbeat(self, frozen: bool = True) -> None:
+        """Fault: the PLC's heartbeat stops counting (frozen at its value now) or counts again."""
+        self.frozen_heartbeat = self.heartbeat if frozen else None
+        self._event("heartbeat_frozen" if frozen else "heartbeat_counting")
+
+    def inputs(self, now_s: float | None = None) -> PlcInputs:
+        """What the PLC serves to the cell now (``now_s``: the time of the read, for the
+        heartbeat; the rest is the last scan's)."""
         station = self._station
         return PlcInputs(
             part_present=station is not None,
@@ -305,7 +320,7 @@ class Line:
             reset_request=self._reset_until is not None,
             recipe_id=station.recipe_id if station else 0,
             part_serial=station.serial if station else 0,
-            heartbeat=self.heartbeat,
+            heartbeat=self.heartbeat if now_s is None else self.heartbeat_at(now_s),
         )
 
     @property

@@ -29,7 +29,14 @@ from .parts import part_from_json
 
 log = logging.getLogger(__name__)
 
-FAULT_NAMES = ("drop_connections", "stop_answering", "slow", "never_ack", "busy")
+FAULT_NAMES = (
+    "drop_connections",
+    "stop_answering",
+    "slow",
+    "never_ack",
+    "busy",
+    "freeze_heartbeat",
+)
 MAX_SLOW_S = 60.0
 
 # Modbus function code -> block of pymodbus' SimDevice ("c"oils, "d"iscrete inputs, ...).
@@ -224,8 +231,8 @@ class PlcTwin:
             _pack_bits(encode_inputs(self.line.inputs())[0], registers)
         elif block == "h":
             registers[: len(self._holding)] = self._holding
-        elif block == "i":
-            in_regs = encode_inputs(self.line.inputs())[1]
+        elif block == "i":  # the heartbeat as of this read, the rest as of the last scan
+            in_regs = encode_inputs(self.line.inputs(self._clock.now_s()))[1]
             registers[: len(in_regs)] = in_regs
         return None
 
@@ -254,7 +261,11 @@ class PlcTwin:
             "address": self.address if self._server else None,
             "clients": self.clients,
             "requests": self.requests,
-            "faults": {**asdict(self.faults), "never_ack": self.line.never_ack},
+            "faults": {
+                **asdict(self.faults),
+                "never_ack": self.line.never_ack,
+                "freeze_heartbeat": self.line.frozen_heartbeat is not None,
+            },
             **self.line.status(),
         }
 
@@ -313,6 +324,8 @@ class PlcTwin:
             self.line.never_ack = True
         elif name == "busy":
             self.faults.busy = True
+        elif name == "freeze_heartbeat":
+            self.line.freeze_heartbeat(True)
         else:
             raise ValueError(f"unknown fault {name!r}; known: {', '.join(FAULT_NAMES)}")
         log.info("fault injected: %s", name)
@@ -320,6 +333,8 @@ class PlcTwin:
     def clear_faults(self) -> None:
         self.faults = WireFaults()
         self.line.never_ack = False
+        if self.line.frozen_heartbeat is not None:
+            self.line.freeze_heartbeat(False)
 
     async def finish(self, parts: int | None = None, timeout_s: float = 120.0) -> dict[str, Any]:
         """Wait until ``parts`` parts have passed the gate in all; without ``parts``, stop an
