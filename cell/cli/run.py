@@ -17,6 +17,7 @@ from cell.protocols.jsonlines import request
 
 if TYPE_CHECKING:  # the HMI loads only with --hmi
     from cell.hmi import HmiServer
+    from cell.opcua import OpcUaServer
     from cell.results.store import ResultStore
 
 
@@ -31,6 +32,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="HOST:PORT",
         default=None,
         help="serve the operator HMI in the browser there (port 0 = a free one; docs/hmi.md)",
+    )
+    p.add_argument(
+        "--opcua",
+        metavar="HOST:PORT",
+        default=None,
+        help="serve the cell on OPC UA there (PackML; port 0 = a free one; docs/opcua.md)",
     )
     p.add_argument(
         "--check",
@@ -60,8 +67,15 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             print(f"cell run: --hmi {args.hmi}: {exc}", file=sys.stderr)
             return 2
+    opcua = None
+    if args.opcua is not None:
+        try:
+            opcua = _address(args.opcua)
+        except ValueError as exc:
+            print(f"cell run: --opcua {args.opcua}: {exc}", file=sys.stderr)
+            return 2
     try:
-        return asyncio.run(_run(cfg, args.operator_port, args.start, hmi))
+        return asyncio.run(_run(cfg, args.operator_port, args.start, hmi, opcua))
     except config.ConfigError as exc:
         print(f"cell run: {exc}", file=sys.stderr)
         return 2
@@ -124,7 +138,11 @@ async def _start_hmi(
 
 
 async def _run(
-    cfg: config.CellConfig, port: int, start: bool, hmi_at: tuple[str, int] | None = None
+    cfg: config.CellConfig,
+    port: int,
+    start: bool,
+    hmi_at: tuple[str, int] | None = None,
+    opcua_at: tuple[str, int] | None = None,
 ) -> int:
     cell = await compose.build_cell(cfg, auto_start=start)
     assert cell.controller is not None
@@ -149,6 +167,25 @@ async def _run(
             await server.close()
             await cell.close()
             return 2
+    opcua: OpcUaServer | None = None
+    if opcua_at is not None:
+        from cell.opcua import OpcUaServer
+
+        try:
+            opcua = OpcUaServer.for_cell(cell.controller, cfg.data_dir, cfg.cell.name, *opcua_at)
+            await opcua.start()
+        except OSError as exc:
+            print(
+                f"cell run: cannot serve OPC UA at {opcua_at[0]}:{opcua_at[1]}: {exc}",
+                file=sys.stderr,
+            )
+            if hmi is not None:
+                await hmi.close()
+            if reader is not None:
+                reader.close()
+            await server.close()
+            await cell.close()
+            return 2
     first: dict[str, Any] = {
         "controller": cfg.cell.name,
         "operator": server.address,
@@ -159,6 +196,8 @@ async def _run(
     }
     if hmi is not None:
         first["hmi"] = hmi.url
+    if opcua is not None:
+        first["opcua"] = opcua.url
     print(json.dumps(first), flush=True)
     loop = asyncio.get_running_loop()
     controller = cell.controller
@@ -169,6 +208,8 @@ async def _run(
     try:
         await controller.run()
     finally:
+        if opcua is not None:
+            await opcua.close()
         if hmi is not None:
             await hmi.close()
         if reader is not None:

@@ -1,0 +1,159 @@
+"""The OPC UA face of ``cell run`` as a plant's SCADA sees it: the backbone cell (PLC and screen
+twins as their own processes; every part INCOMPLETE, it has no camera or robot) run as a
+subprocess with ``--opcua 127.0.0.1:0``, an asyncua client in the test process."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import signal
+import sys
+from collections.abc import AsyncIterator, Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+from asyncua import Client, Node, ua
+
+from cell.hmi.users import Role, UserStore
+from cell.opcua import NAMESPACE
+from cell.packml import State
+from cell.protocols.jsonlines import request
+
+ROOT = Path(__file__).resolve().parents[1]
+CELL = [sys.executable, "-m", "cell"]
+PASSWORD = "op-secret-1"
+ACK = ua.NodeId(ua.ObjectIds.AcknowledgeableConditionType_Acknowledge)
+
+pytestmark = pytest.mark.slow
+
+
+@contextlib.asynccontextmanager
+async def cell_run(data: Path) -> AsyncIterator[dict[str, Any]]:
+    UserStore.in_data_dir(data).add("op", Role.OPERATOR, PASSWORD)
+    err_path = data / "cell-run.stderr"
+    with err_path.open("w") as err:
+        proc = await asyncio.create_subprocess_exec(
+            *CELL,
+            "run",
+            "--config",
+            "backbone-cell",
+            "--start",
+            "--operator-port",
+            "0",
+            "--opcua",
+            "127.0.0.1:0",
+            "--data",
+            str(data),
+            stdout=asyncio.subprocess.PIPE,
+            stderr=err,
+            cwd=ROOT,
+        )
+    try:
+        assert proc.stdout is not None
+        line = await asyncio.wait_for(proc.stdout.readline(), 60)
+        assert line, f"cell run printed nothing: {err_path.read_text()[-3000:]}"
+        yield json.loads(line)
+    finally:
+        if proc.returncode is None:
+            proc.send_signal(signal.SIGTERM)
+        try:
+            await asyncio.wait_for(proc.wait(), 60)
+        except TimeoutError:
+            proc.kill()
+            await proc.wait()
+    assert proc.returncode == 0, err_path.read_text()[-3000:]
+
+
+class Handler:
+    def __init__(self) -> None:
+        self.states: list[int] = []
+        self.events: list[Any] = []
+
+    def datachange_notification(self, node: Node, val: Any, data: Any) -> None:
+        self.states.append(val)
+
+    def event_notification(self, event: Any) -> None:
+        self.events.append(event)
+
+
+async def eventually(predicate: Callable[[], object], timeout_s: float, what: str) -> None:
+    async def poll() -> None:
+        while not predicate():  # noqa: ASYNC110 - another process's effect, over the wire
+            await asyncio.sleep(0.05)
+
+    try:
+        await asyncio.wait_for(poll(), timeout_s)
+    except TimeoutError:
+        pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
+
+
+async def test_supervise_and_command_cell_run_over_opc_ua(tmp_path):
+    async with cell_run(tmp_path / "data") as first:
+        url = first["opcua"]
+        assert url.startswith("opc.tcp://127.0.0.1:") and not url.startswith(
+            "opc.tcp://127.0.0.1:0/"
+        )
+        operator, plc_control = first["operator"], first["twins"]["plc"]["control"]
+        anonymous = Client(url, timeout=10)
+        op = Client(url, timeout=10)
+        op.set_user("op")
+        op.set_password(PASSWORD)
+        async with anonymous, op:
+            idx = await anonymous.get_namespace_index(NAMESPACE)
+
+            def n(path: str, c: Client = anonymous) -> Node:
+                return c.get_node(ua.NodeId(path, idx))
+
+            names = {(await ch.read_browse_name()).Name for ch in await n("PackML").get_children()}
+            assert {"Status", "Admin", "LastResult", "Start", "Stop"} <= names
+
+            parts, alarms = Handler(), Handler()
+            sub = await anonymous.create_subscription(50, parts)
+            await sub.subscribe_data_change(n("PackML.Status.StateCurrent"))
+            etype = await anonymous.nodes.base_event_type.get_child(f"{idx}:PartResultEventType")
+            await sub.subscribe_events(n("PackML"), etype)
+            alarm_sub = await anonymous.create_subscription(50, alarms)
+            await alarm_sub.subscribe_events(
+                n("PackML"), anonymous.get_node(ua.NodeId(ua.ObjectIds.AlarmConditionType))
+            )
+
+            # Parts run: counters, the last result and one event per part.
+            await eventually(lambda: len(parts.events) >= 2, 90, "two part events")
+            assert int(State.EXECUTE) in parts.states
+            processed = await n("PackML.Admin.ProdProcessedCount").read_value()
+            assert processed >= 2
+            assert await n("PackML.Admin.ProdGoodCount").read_value() == 0
+            assert await n("PackML.Admin.ProdIncompleteCount").read_value() >= 2
+            assert await n("PackML.LastResult.Verdict").read_value() == "INCOMPLETE"
+            assert "no camera and robot" in await n("PackML.LastResult.Reason").read_value()
+            assert {e.Verdict for e in parts.events} == {"INCOMPLETE"}
+            assert len({e.Serial for e in parts.events}) == len(parts.events)
+
+            # Commands: anonymous refused; Stop; Start refused in Stopped; Reset (auto start).
+            with pytest.raises(ua.uaerrors.BadUserAccessDenied):
+                await n("PackML").call_method(n("PackML.Stop"))
+            await n("PackML", op).call_method(n("PackML.Stop", op))
+            await eventually(lambda: parts.states[-1] == int(State.STOPPED), 10, "Stopped")
+            with pytest.raises(ua.uaerrors.BadInvalidState):
+                await n("PackML", op).call_method(n("PackML.Start", op))
+            await n("PackML", op).call_method(n("PackML.Reset", op))
+            await eventually(lambda: parts.states[-1] == int(State.EXECUTE), 10, "Execute")
+
+            # An alarm from the line: acknowledged over OPC UA, seen in the status store.
+            await request(plc_control, "door_open")
+            await eventually(
+                lambda: any(e.ConditionName == "DOOR_OPEN" for e in alarms.events), 10, "alarm"
+            )
+            raised = [e for e in alarms.events if e.ConditionName == "DOOR_OPEN"][-1]
+            await n("PackML.Alarms.DOOR_OPEN", op).call_method(
+                ACK, ua.Variant(raised.EventId, ua.VariantType.ByteString), ua.LocalizedText("ok")
+            )
+            status = (await request(operator, "status"))["status"]
+            door = [a for a in status["alarms"] if a["name"] == "DOOR_OPEN"]
+            assert door and door[0]["acknowledged"] is True
+            await eventually(
+                lambda: getattr(alarms.events[-1], "AckedState/Id") is True, 10, "acked event"
+            )
+            await request(plc_control, "door_close")
