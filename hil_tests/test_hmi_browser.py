@@ -7,6 +7,7 @@ refused an engineer's page. ``HMI_SCREENSHOTS=DIR`` saves each page as a PNG (do
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import os
 import re
@@ -17,6 +18,7 @@ import sys
 import threading
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -201,11 +203,13 @@ class _ServedHmi:
     """An in-process HMI on the Fake controller and a results store with captures, served from
     a thread's event loop (the backbone cell stores nothing)."""
 
-    def __init__(self, data_dir: Path) -> None:
+    def __init__(self, data_dir: Path, port: int = 0) -> None:
         self.data_dir = data_dir
+        self.port = port
         self.loop = asyncio.new_event_loop()
         self.ready = threading.Event()
         self.url = ""
+        self.controller: Any = None
         self.thread = threading.Thread(target=self._serve, daemon=True)
         self.stop = asyncio.Event()
 
@@ -220,14 +224,17 @@ class _ServedHmi:
         from cell.hmi import DeviceInfo, HmiServer, Role, UserStore
         from cell.status import Verdict
 
-        UserStore.in_data_dir(self.data_dir).add("olga", Role.OPERATOR, PASSWORD)
+        UserStore.in_data_dir(self.data_dir).add("olga", Role.OPERATOR, PASSWORD, replace=True)
         store = _store_with_captures(self.data_dir / "store")
         plc, ctl = make(Verdict.NOK)
         devices = [DeviceInfo(n, "sim", True) for n in ("plc", "screen", "robot", "camera")]
-        hmi = HmiServer(ctl, self.data_dir, devices, cell_name="sim-cell", store=store)
+        hmi = HmiServer(
+            ctl, self.data_dir, devices, cell_name="sim-cell", store=store, port=self.port
+        )
         await hmi.start()
         await start(ctl)
         await run_part(plc, ctl, serial=12)
+        self.controller = ctl
         self.url = hmi.url
         self.ready.set()
         await self.stop.wait()
@@ -274,9 +281,9 @@ def _store_with_captures(folder: Path):
     return store
 
 
-@pytest.fixture
-def served(tmp_path) -> Iterator[_ServedHmi]:
-    s = _ServedHmi(tmp_path)
+@contextlib.contextmanager
+def serving(data_dir: Path, port: int = 0) -> Iterator[_ServedHmi]:
+    s = _ServedHmi(data_dir, port)
     s.thread.start()
     try:
         assert s.ready.wait(20), "the in-process HMI did not start"
@@ -284,6 +291,12 @@ def served(tmp_path) -> Iterator[_ServedHmi]:
     finally:
         s.loop.call_soon_threadsafe(s.stop.set)
         s.thread.join(20)
+
+
+@pytest.fixture
+def served(tmp_path) -> Iterator[_ServedHmi]:
+    with serving(tmp_path) as s:
+        yield s
 
 
 def test_a_parts_detail_page_shows_its_captures_and_defects(served, browser):
@@ -307,4 +320,40 @@ def test_a_parts_detail_page_shows_its_captures_and_defects(served, browser):
     shot(page, "part-detail")
     csv = page.request.get(served.url + "/api/parts.csv")
     assert csv.status == 200 and len(csv.text().splitlines()) == 3
+    page.context.close()
+
+
+def test_the_page_reconnects_by_itself_after_the_controller_restarts(tmp_path, browser):
+    with serving(tmp_path) as first:
+        url, port = first.url, int(first.url.rsplit(":", 1)[1])
+        page = log_in(browser, url, "olga")
+        expect(page.get_by_test_id("packml-state")).to_have_text("EXECUTE")
+        expect(page.locator("#conn")).to_have_text("live")
+    expect(page.locator("#conn")).to_contain_text("connection lost")
+    with serving(tmp_path, port):  # the controller is back on the same address
+        # its sessions died with it: the page goes to the login page by itself
+        expect(page).to_have_url(url + "/login")
+        page.get_by_test_id("login-username").fill("olga")
+        page.get_by_test_id("login-password").fill(PASSWORD)
+        page.get_by_test_id("login-submit").click()
+        expect(page.get_by_test_id("packml-state")).to_have_text("EXECUTE")
+        expect(page.locator("#conn")).to_have_text("live")
+    page.context.close()
+
+
+def test_a_protective_stop_says_what_to_do_and_only_an_engineer_may_unlock(served, browser):
+    from cell.status import AlarmCode
+
+    page = log_in(browser, served.url, "olga")
+    panel = page.get_by_test_id("protective-stop")
+    expect(panel).to_be_hidden()
+    status = served.controller.status
+    served.loop.call_soon_threadsafe(
+        status.raise_alarm, AlarmCode.ROBOT_PROTECTIVE_STOP, "robot protective stop"
+    )
+    expect(panel).to_be_visible()
+    expect(panel).to_contain_text("Nothing")
+    expect(page.get_by_test_id("robot-unlock")).to_be_disabled()  # an operator's page
+    expect(page.get_by_test_id("alarm-banner")).to_contain_text("ROBOT_PROTECTIVE_STOP")
+    shot(page, "overview-protective-stop")
     page.context.close()

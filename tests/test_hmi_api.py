@@ -374,3 +374,47 @@ async def test_without_a_store_results_are_this_runs_history(rig):
         assert (await c.get("/api/parts?since=1")).status == 400  # no wall-clock times there
         assert (await c.get("/api/parts.csv")).status == 404
         assert (await (await c.get("/api/parts/last")).json())["stored"] is None
+
+
+async def test_the_protective_stop_unlock_is_an_engineers_refused_before_5_s(tmp_path):
+    import time as wall
+
+    users = UserStore.in_data_dir(tmp_path)
+    users.add("olga", Role.OPERATOR, PASSWORD)
+    users.add("erik", Role.ENGINEER, PASSWORD)
+    clock = FakeTime()
+    clock.t = wall.time()
+    unlocked: list[bool] = []
+
+    async def unlock() -> None:
+        unlocked.append(True)
+
+    _, ctl = make()
+    hmi = HmiServer(ctl, tmp_path, DEVICES, clock=clock, unlock=unlock)
+    await hmi.start()
+    rig = Rig(hmi, None, ctl, clock)
+    try:
+        async with client(rig, "olga") as c:
+            assert (await c.post("/api/robot/unlock", {"reason": "cleared"})).status == 403
+        async with client(rig, "erik") as c:
+            assert (await c.post("/api/robot/unlock", {"reason": "cleared"})).status == 409
+            ctl.status.raise_alarm(AlarmCode.ROBOT_PROTECTIVE_STOP, "protective stop")
+            view = await (await c.get("/api/view")).json()
+            assert view["protective_stop"]["text"] == "protective stop"
+            r = await c.post("/api/robot/unlock", {"reason": "cleared"})
+            assert r.status == 409 and "5 s" in (await r.json())["error"]
+            clock.t += 6.0
+            assert (await c.post("/api/robot/unlock", {"reason": ""})).status == 400
+            assert unlocked == []
+            assert (
+                await c.post("/api/robot/unlock", {"reason": "part jammed, removed"})
+            ).status == 200
+        assert unlocked == [True]
+        entry = hmi.audit.read(1, "unlock")[0]
+        assert (entry["user"], entry["action"], entry["reason"]) == (
+            "erik",
+            "unlock",
+            "part jammed, removed",
+        )
+    finally:
+        await hmi.close()

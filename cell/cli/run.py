@@ -132,6 +132,9 @@ async def _start_hmi(
         store=store,
         host=address[0],
         port=address[1],
+        # until the controller offers its own: the unlock goes to the robot (engineers only,
+        # refused before 5 s and without a reason, audited; cell.hmi.api)
+        unlock=None if cell.robot is None else cell.robot.unlock_protective_stop,
     )
     await hmi.start()
     return hmi, reader

@@ -15,6 +15,8 @@ from cell.hmi.users import RIGHTS, Right, UserError
 from cell.hmi.view import COMMAND_NAMES, allowed_commands
 from cell.status import AlarmCode
 
+UNLOCK_AFTER_S = 5.0  # a protective stop may be unlocked this long after it happened, not before
+
 if TYPE_CHECKING:
     from cell.hmi.server import HmiServer
 
@@ -156,6 +158,44 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
         hits = hmi.journal.search(q.get("search", "")[:100], min(last, 1000))
         return web.json_response({"ok": True, "alarms": [e.to_dict() for e in hits]})
 
+    @needs(Right.UNLOCK)
+    async def robot_unlock(request: web.Request) -> web.StreamResponse:
+        body = await hmi.json_body(request)
+        if isinstance(body, web.Response):
+            return body
+        reason = str(body.get("reason", "")).strip()[:500]
+        alarm = next(
+            (a for a in hmi.status.snapshot().alarms if a.code is AlarmCode.ROBOT_PROTECTIVE_STOP),
+            None,
+        )
+        refusal = None
+        if alarm is None:
+            refusal = refuse(409, "the robot is not in a protective stop")
+        elif len(reason) < 3:
+            refusal = refuse(400, "give the reason for the unlock (it goes to the audit log)")
+        elif (age := hmi.clock() - alarm.raised_at) < UNLOCK_AFTER_S:
+            refusal = refuse(
+                409, f"unlock refused until {UNLOCK_AFTER_S:.0f} s after the stop ({age:.1f} s)"
+            )
+        elif hmi.unlock is None:
+            refusal = refuse(501, "this cell offers no protective-stop unlock")
+        if refusal is not None:
+            audit(
+                request,
+                "unlock_refused",
+                reason=reason,
+                why=json.loads(refusal.text or "{}")["error"],
+            )
+            return refusal
+        assert hmi.unlock is not None
+        try:
+            await hmi.unlock()
+        except Exception as exc:  # the robot said no: tell the engineer, keep the record
+            audit(request, "unlock_failed", reason=reason, error=str(exc))
+            return refuse(502, f"the robot refused the unlock: {exc}")
+        audit(request, "unlock", reason=reason)
+        return web.json_response({"ok": True, "unlocked": True})
+
     # ------------------------------------------------------------------ results
     @needs(Right.VIEW)
     async def parts(request: web.Request) -> web.StreamResponse:
@@ -245,6 +285,7 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
     app.router.add_get("/api/events", events)
     app.router.add_post("/api/command", command)
     app.router.add_post("/api/alarms/ack", acknowledge)
+    app.router.add_post("/api/robot/unlock", robot_unlock)
     app.router.add_get("/api/alarms/history", alarm_history)
     app.router.add_get("/api/parts", parts)
     app.router.add_get("/api/parts.csv", parts_csv)

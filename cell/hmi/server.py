@@ -63,6 +63,7 @@ class HmiServer:
         sessions: Sessions | None = None,
         clock: Callable[[], float] = time.time,
         max_body: int = MAX_BODY,
+        unlock: Callable[[], Awaitable[None]] | None = None,
     ) -> None:
         self.controller = controller
         self.status = controller.status
@@ -77,6 +78,10 @@ class HmiServer:
         self.hub = LiveHub(self.view)
         self.host, self.port = host, port
         self.max_body = max_body
+        # The robot's protective-stop unlock, handed in by the composition (``cell run``): the
+        # controller has no unlock of its own yet. None: the HMI refuses every unlock.
+        self.unlock = unlock
+        self.clock = clock
         self._clock = clock
         self._failures: dict[str, tuple[int, float]] = {}
         self._runner: web.AppRunner | None = None

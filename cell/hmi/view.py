@@ -131,4 +131,12 @@ def build_view(
         "links": links(snap, devices),
         "alarms": open_alarms,
         "banner": banner,
+        "protective_stop": next(
+            (
+                {"raised_at": a.raised_at, "text": a.text}
+                for a in snap.alarms
+                if a.code is AlarmCode.ROBOT_PROTECTIVE_STOP
+            ),
+            None,
+        ),
     }

@@ -101,7 +101,7 @@ function alarmRows(view) {
   if (!body) return;
   body.replaceChildren();
   if (!view.alarms.length) {
-    body.append(el("tr", {}, el("td", { colspan: "5", class: "muted", text: "none" })));
+    body.append(el("tr", {}, el("td", { colspan: "3", class: "muted", text: "none" })));
   }
   const canAck = session && session.rights.includes("acknowledge");
   for (const a of view.alarms) {
@@ -112,11 +112,10 @@ function alarmRows(view) {
       say("ack-msg", r.ok ? `${a.name} acknowledged` : r.data.error, !r.ok);
     };
     const acked = a.acknowledged_at ? ` by ${a.acknowledged_by} ${fmtClock(a.acknowledged_at)}` : "";
+    const when = `${a.state.replace("_", " ")}${acked} · raised ${fmtClock(a.raised_at)}`;
     body.append(el("tr", { class: `p${a.priority} ${a.state}`, "data-testid": "alarm-row", "data-alarm": a.name },
-      el("td", { text: a.priority_name }),
-      el("td", { text: `${a.name}: ${a.text}` }),
-      el("td", { text: a.state.replace("_", " ") + acked }),
-      el("td", { text: fmtClock(a.raised_at) }),
+      el("td", { class: "nowrap", text: a.priority_name }),
+      el("td", {}, el("div", { text: `${a.name}: ${a.text}` }), el("div", { class: "sub", text: when })),
       el("td", {}, btn)));
   }
 }
@@ -186,6 +185,10 @@ function overview(view) {
   for (const b of document.querySelectorAll("button[data-cmd]")) {
     b.disabled = !mayCommand || !view.allowed_commands.includes(b.dataset.cmd);
   }
+  const ps = view.protective_stop;
+  $("pstop").hidden = !ps;
+  if (ps) $("pstop-since").textContent = `since ${fmtClock(ps.raised_at)}`;
+  $("robot-unlock").disabled = !(session && session.rights.includes("unlock"));
   for (const [name, il] of Object.entries(view.interlocks)) {
     const t = $("il-" + name);
     t.replaceChildren(il.tripped ? el("span", { class: "bad", text: name === "door" ? "OPEN (latched)" : "TRIPPED (latched)" }) : el("span", { text: "ok" }));
@@ -211,6 +214,10 @@ function initOverview() {
       say("cmd-msg", r.ok ? `${b.dataset.cmd} sent` : r.data.error, !r.ok);
     };
   }
+  $("robot-unlock").onclick = async () => {
+    const r = await api("/api/robot/unlock", { reason: $("unlock-reason").value });
+    say("unlock-msg", r.ok ? "unlock sent" : r.data.error, !r.ok);
+  };
   live(overview);
 }
 
