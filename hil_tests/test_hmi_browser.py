@@ -141,6 +141,9 @@ def test_operator_starts_the_line_and_verdicts_arrive(cell_run, browser):
     assert status["last_result"]["verdict"] == "INCOMPLETE"
     expect(page.get_by_test_id("counter-defective")).to_have_text("3")
     shot(page, "overview")
+    page.get_by_test_id("cmd-stop").click()  # the end of the shift, from the page too
+    expect(state).to_have_text("STOPPED")
+    expect(page.get_by_test_id("cmd-reset")).to_be_enabled()
     page.goto(base + "/results")
     rows = page.get_by_test_id("result-row")
     expect(rows.first).to_be_visible()

@@ -418,3 +418,12 @@ async def test_the_protective_stop_unlock_is_an_engineers_refused_before_5_s(tmp
         )
     finally:
         await hmi.close()
+
+
+async def test_a_taken_port_is_refused_and_leaves_nothing_running(rig, tmp_path):
+    _, ctl = make()
+    port = int(rig.hmi.url.rsplit(":", 1)[1])
+    second = HmiServer(ctl, tmp_path / "b", DEVICES, port=port)
+    with pytest.raises(OSError):
+        await second.start()
+    # conftest fails the test if the live view's task was left running

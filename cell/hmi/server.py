@@ -101,9 +101,13 @@ class HmiServer:
         ]
         self.hub.start()
         self._runner = web.AppRunner(self.app, access_log=None, shutdown_timeout=1.0)
-        await self._runner.setup()
-        site = web.TCPSite(self._runner, self.host, self.port)
-        await site.start()
+        try:
+            await self._runner.setup()
+            site = web.TCPSite(self._runner, self.host, self.port)
+            await site.start()
+        except BaseException:  # e.g. the port is taken: leave nothing running behind
+            await self.close()
+            raise
         self.port = int(self._runner.addresses[0][1])  # the port the OS gave for 0
 
     async def close(self) -> None:
