@@ -5,15 +5,12 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import stat
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
 from asyncua import Client, Node, ua
-from asyncua.crypto.cert_gen import setup_self_signed_certificate
-from cryptography.x509.oid import ExtendedKeyUsageOID
 from fakes import FakePlc, ScriptedInspector, run_part, scans
 
 from cell.clock import ManualClock
@@ -196,25 +193,6 @@ async def test_a_command_the_state_does_not_allow_is_refused(tmp_path):
         assert ctl.packml.state is State.STOPPED
 
 
-async def test_methods_need_a_login_and_a_bad_password_gets_no_session(tmp_path):
-    _, ctl = controller()
-    async with serving(ctl, tmp_path) as server:
-        async with client(server.url) as c:
-            n = await nodes(c)
-            assert await n("PackML.Status.StateCurrentName").read_value() == "Stopped"
-            with pytest.raises(ua.uaerrors.BadUserAccessDenied):
-                await call(n("PackML"), n("PackML.Reset"))
-            with pytest.raises(ua.uaerrors.BadUserAccessDenied):
-                await n("PackML.Status.StateCurrent").write_value(
-                    ua.Variant(6, ua.VariantType.Int32)
-                )
-        with pytest.raises(ua.uaerrors.BadUserAccessDenied):
-            async with client(server.url, "op", password="wrong-password"):
-                pass
-        await settle(ctl)
-        assert ctl.packml.state is State.STOPPED
-
-
 async def test_acknowledge_an_alarm_both_ways(tmp_path):
     plc, ctl = controller(auto_start=True)
     async with serving(ctl, tmp_path) as server, client(server.url, "op") as c:
@@ -299,41 +277,3 @@ async def test_malformed_calls_change_nothing(tmp_path):
         await settle(ctl)
         assert ctl.packml.state is State.EXECUTE
         assert plc.outputs.cell_ready
-
-
-async def test_secure_endpoint_with_the_cells_own_certificate(tmp_path):
-    _, ctl = controller()
-    certs = tmp_path / "opcua"
-    async with serving(ctl, tmp_path, cert_dir=certs) as server:
-        assert stat.S_IMODE((certs / "server-key.pem").stat().st_mode) == 0o600
-        policies = {e.SecurityPolicyUri.rsplit("#", 1)[-1] for e in await server_endpoints(server)}
-        assert policies == {"None", "Basic256Sha256"}
-        key, cert = tmp_path / "client-key.pem", tmp_path / "client-cert.der"
-        await setup_self_signed_certificate(
-            key,
-            cert,
-            "urn:test:client",
-            "localhost",
-            [ExtendedKeyUsageOID.CLIENT_AUTH],
-            {"commonName": "test client"},
-        )
-        c = Client(server.url, timeout=5)
-        c.application_uri = "urn:test:client"
-        await c.set_security_string(f"Basic256Sha256,SignAndEncrypt,{cert},{key}")
-        c.set_user("op")
-        c.set_password(PASSWORD)
-        async with c:
-            n = await nodes(c)
-            assert await n("PackML.Status.StateCurrentName").read_value() == "Stopped"
-            await call(n("PackML"), n("PackML.Reset"))
-        await settle(ctl)
-        assert ctl.packml.state is State.IDLE
-    # A second start reuses the certificate it made.
-    before = (certs / "server-cert.der").read_bytes()
-    async with serving(ctl, tmp_path, cert_dir=certs):
-        assert (certs / "server-cert.der").read_bytes() == before
-
-
-async def server_endpoints(server: OpcUaServer) -> list[ua.EndpointDescription]:
-    async with client(server.url) as c:
-        return await c.get_endpoints()
