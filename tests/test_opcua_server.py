@@ -216,8 +216,25 @@ async def test_acknowledge_an_alarm_both_ways(tmp_path):
         assert raised.NodeId == condition.nodeid
         assert await n("PackML.Alarms.DOOR_OPEN.Acked").read_value() is False
 
+        # A client that comes later asks for the conditions (ConditionRefresh) and acknowledges
+        # with the EventId the refresh gave it.
+        late = Handler()
+        late_sub = await c.create_subscription(20, late)
+        await late_sub.subscribe_events(
+            n("PackML"), c.get_node(ua.NodeId(ua.ObjectIds.AlarmConditionType))
+        )
+        await c.get_node(ua.NodeId(ua.ObjectIds.ConditionType)).call_method(
+            ua.NodeId(ua.ObjectIds.ConditionType_ConditionRefresh),
+            ua.Variant(late_sub.subscription_id, ua.VariantType.UInt32),
+        )
+        await eventually(lambda: any(e.ConditionName == "DOOR_OPEN" for e in late.events))
+        refreshed = [e for e in late.events if e.ConditionName == "DOOR_OPEN"][-1]
+        assert getattr(refreshed, "AckedState/Id") is False
+        assert refreshed.EventId != raised.EventId
+        await late_sub.delete()
+
         await condition.call_method(
-            ACK, ua.Variant(raised.EventId, ua.VariantType.ByteString), ua.LocalizedText("seen")
+            ACK, ua.Variant(refreshed.EventId, ua.VariantType.ByteString), ua.LocalizedText("seen")
         )
         snap = ctl.status.snapshot()
         assert [a.acknowledged for a in snap.alarms if a.code is AlarmCode.DOOR_OPEN] == [True]

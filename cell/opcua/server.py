@@ -130,6 +130,7 @@ class OpcUaServer:
         self._unsubscribe: Any = None
         self._results_seen = 0
         self._result_events: EventGenerator | None = None
+        self._refresh_marks: list[EventGenerator] = []
         self.url = ""
         self.idx = 0
 
@@ -320,6 +321,15 @@ class OpcUaServer:
             self._conditions[code] = cond
             self._by_node[node.nodeid] = cond
         s.link_method(s.get_node(ua.ObjectIds.AcknowledgeableConditionType_Acknowledge), self._ack)
+        for mark_type in (ua.ObjectIds.RefreshStartEventType, ua.ObjectIds.RefreshEndEventType):
+            mark = EventGenerator(s.iserver.isession)
+            await mark.init(mark_type, ua.ObjectIds.Server, add_generates_event=False)
+            self._refresh_marks.append(mark)
+        for method in (
+            ua.ObjectIds.ConditionType_ConditionRefresh,
+            ua.ObjectIds.ConditionType_ConditionRefresh2,
+        ):
+            s.link_method(s.get_node(method), self._refresh)
 
     # ------------------------------------------------------------------ methods
     def _refusal(self, right: str) -> ua.StatusCode | None:
@@ -370,6 +380,28 @@ class OpcUaServer:
         ev.Comment = comment if isinstance(comment, ua.LocalizedText) else ua.LocalizedText("")
         ev.ClientUserId = getattr(user, "name", None) or ""
         self.status.acknowledge([cond.code])
+        return []
+
+    async def _refresh(
+        self, parent: ua.NodeId, *args: ua.Variant
+    ) -> ua.StatusCode | list[ua.Variant]:
+        """ConditionRefresh(SubscriptionId) and ConditionRefresh2(SubscriptionId,
+        MonitoredItemId): RefreshStart, every retained condition's state as a fresh event (its
+        EventId acknowledges it), RefreshEnd, to that subscription only."""
+        if not args:
+            return _bad(ua.StatusCodes.BadArgumentsMissing)
+        if len(args) > 2:
+            return _bad(ua.StatusCodes.BadTooManyArguments)
+        sid = args[0].Value
+        subscriptions = self._server.iserver.subscription_service.subscriptions
+        if isinstance(sid, bool) or not isinstance(sid, int) or sid not in subscriptions:
+            return _bad(ua.StatusCodes.BadSubscriptionIdInvalid)
+        start, end = self._refresh_marks
+        await start.trigger(subscription_id=sid)
+        for cond in self._conditions.values():
+            if cond.active:
+                await self._condition_event(cond, cond.events.event.Message.Text or "", sid)
+        await end.trigger(subscription_id=sid)
         return []
 
     # ------------------------------------------------------------------ publishing
@@ -477,12 +509,14 @@ class OpcUaServer:
             if not is_active:
                 cond.event_ids.clear()
 
-    async def _condition_event(self, cond: _Condition, text: str) -> None:
+    async def _condition_event(
+        self, cond: _Condition, text: str, subscription_id: int | None = None
+    ) -> None:
         ev = cond.events.event
         ev.Retain = cond.active
         ev.ActiveState = ua.LocalizedText("Active" if cond.active else "Inactive")
         setattr(ev, "ActiveState/Id", cond.active)
         ev.AckedState = ua.LocalizedText("Acknowledged" if cond.acked else "Unacknowledged")
         setattr(ev, "AckedState/Id", cond.acked)
-        await cond.events.trigger(message=text)
+        await cond.events.trigger(message=text, subscription_id=subscription_id)
         cond.event_ids.add(ev.EventId.Value)
