@@ -257,7 +257,7 @@ async function results() {
   for (const p of r.data.parts) {
     const idCell = p.id === null ? el("td", { text: `run #${p.run_index + 1}` }) : el("td", {}, el("a", { href: `/results/${p.id}`, text: String(p.id) }));
     body.append(el("tr", { "data-testid": "result-row", "data-verdict": p.verdict || "" }, idCell,
-      el("td", { text: String(p.serial) }), el("td", { text: String(p.recipe_id) }),
+      el("td", { text: String(p.serial) }), el("td", { text: p.recipe_name || String(p.recipe_id) }),
       el("td", { text: fmtTime(p.finished_at) }),
       el("td", {}, el("span", { class: p.verdict === "OK" || !p.verdict ? "" : p.verdict === "NOK" ? "bad" : "warn", text: p.verdict || "RUNNING" })),
       el("td", { text: fmtNum(p.cycle_s) }), el("td", { text: p.reason || "" })));
