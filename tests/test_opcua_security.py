@@ -13,6 +13,7 @@ from asyncua.crypto.cert_gen import setup_self_signed_certificate
 from cryptography.x509.oid import ExtendedKeyUsageOID
 from test_opcua_server import ACK, PASSWORD, call, client, controller, nodes, serving, settle
 
+from cell.hmi.audit import AuditLog
 from cell.opcua import OpcUaServer
 from cell.opcua.auth import fixed_rights
 from cell.packml import State
@@ -35,6 +36,8 @@ async def test_methods_need_a_login_and_a_bad_password_gets_no_session(tmp_path)
                 pass
         await settle(ctl)
         assert ctl.packml.state is State.STOPPED
+    trail = AuditLog.in_data_dir(tmp_path).read()
+    assert [(e["user"], e["action"], e["via"]) for e in trail] == [("op", "login_failed", "opcua")]
 
 
 async def test_secure_endpoint_with_the_cells_own_certificate(tmp_path):

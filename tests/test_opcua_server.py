@@ -16,6 +16,7 @@ from fakes import FakePlc, ScriptedInspector, run_part, scans
 from cell.clock import ManualClock
 from cell.config import CellSettings
 from cell.controller import CellController
+from cell.hmi.audit import AuditLog
 from cell.hmi.users import Role, UserStore
 from cell.opcua import NAMESPACE, OpcUaServer, hmi_authenticator
 from cell.packml import Command, State
@@ -47,7 +48,13 @@ async def serving(
         users.add("op", Role.OPERATOR, PASSWORD)
     authenticate, rights = hmi_authenticator(data)
     server = OpcUaServer(
-        ctl, "127.0.0.1", 0, authenticator=authenticate, rights=rights, cert_dir=cert_dir
+        ctl,
+        "127.0.0.1",
+        0,
+        authenticator=authenticate,
+        rights=rights,
+        cert_dir=cert_dir,
+        audit=AuditLog.in_data_dir(data),
     )
     await server.start()
     try:
@@ -180,6 +187,15 @@ async def test_subscribe_to_state_change_and_call_reset_start_stop(tmp_path):
         assert ctl.packml.state is State.STOPPED
         await eventually(lambda: handler.changes[-1] == int(State.STOPPED))
         assert int(State.IDLE) in handler.changes
+    # One audit trail with the HMI's.
+    trail = list(reversed(AuditLog.in_data_dir(tmp_path).read()))
+    assert [(e["action"], e.get("command")) for e in trail] == [
+        ("login", None),
+        ("command", "reset"),
+        ("command", "start"),
+        ("command", "stop"),
+    ]
+    assert {(e["user"], e["role"], e["via"]) for e in trail} == {("op", "operator", "opcua")}
 
 
 async def test_a_command_the_state_does_not_allow_is_refused(tmp_path):
@@ -191,6 +207,8 @@ async def test_a_command_the_state_does_not_allow_is_refused(tmp_path):
                 await call(n("PackML"), n(f"PackML.{method}"))
         await settle(ctl)
         assert ctl.packml.state is State.STOPPED
+    refused = [e for e in AuditLog.in_data_dir(tmp_path).read() if e["action"] != "login"]
+    assert len(refused) == 7 and {e["action"] for e in refused} == {"command_refused"}
 
 
 async def test_acknowledge_an_alarm_both_ways(tmp_path):

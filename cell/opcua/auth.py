@@ -70,6 +70,12 @@ def hmi_authenticator(data_dir: str | Path) -> tuple[Authenticator, Rights]:
     return authenticate, rights
 
 
+class Audit(Protocol):
+    """Where logins, commands and acknowledgements are recorded (the HMI's ``AuditLog``)."""
+
+    def write(self, user: str, role: str, action: str, **fields: Any) -> Any: ...
+
+
 def fixed_rights(table: Mapping[str, frozenset[str]]) -> Rights:
     return lambda role: table.get(role, frozenset())
 
@@ -95,8 +101,9 @@ class CellUserManager:
     user, a user name and password the role the authenticator answers, a refused one nothing
     (the session is refused with BadUserAccessDenied)."""
 
-    def __init__(self, authenticate: Authenticator | None) -> None:
+    def __init__(self, authenticate: Authenticator | None, audit: Audit | None = None) -> None:
         self._authenticate = authenticate
+        self._audit = audit
 
     def get_user(
         self,
@@ -112,8 +119,18 @@ class CellUserManager:
         role = self._authenticate(username, password or "")
         if role is None:
             log.warning("OPC UA login refused for %r", username)
+            self._record(username[:32], "", "login_failed")
             return None
+        self._record(username, role, "login")
         return CellUser(role=UserRole.User, name=username, cell_role=role)
+
+    def _record(self, user: str, role: str, action: str) -> None:
+        if self._audit is None:
+            return
+        try:
+            self._audit.write(user, role, action, via="opcua")
+        except OSError as exc:
+            log.error("OPC UA audit: %s", exc)
 
 
 _READ = frozenset(ua.NodeId(ua.Int32(t)) for t in USER_TYPES) - {

@@ -98,7 +98,7 @@ class OpcUaServer:
 
     ``authenticator`` and ``rights`` decide who may call methods (none: nobody may);
     ``cert_dir`` holds the server's certificate for the secure endpoint (None: no secure
-    endpoint, only the open one).
+    endpoint, only the open one); ``audit`` records logins, commands and acknowledgements.
     """
 
     def __init__(
@@ -111,6 +111,7 @@ class OpcUaServer:
         authenticator: auth.Authenticator | None = None,
         rights: auth.Rights | None = None,
         cert_dir: Path | None = None,
+        audit: auth.Audit | None = None,
     ) -> None:
         self.controller = controller
         self.status = controller.status
@@ -119,7 +120,8 @@ class OpcUaServer:
         self._authenticate = authenticator
         self._rights = rights or auth.fixed_rights({})
         self._cert_dir = cert_dir
-        self._server = Server(user_manager=auth.CellUserManager(authenticator))  # type: ignore[arg-type]
+        self._audit = audit
+        self._server = Server(user_manager=auth.CellUserManager(authenticator, audit))  # type: ignore[arg-type]
         self._vars: dict[str, tuple[Node, V]] = {}
         self._published: dict[str, Any] = {}
         self._conditions: dict[AlarmCode, _Condition] = {}
@@ -139,7 +141,10 @@ class OpcUaServer:
         cls, controller: CellController, data_dir: Path, cell_name: str, host: str, port: int
     ) -> OpcUaServer:
         """The face ``cell run --opcua`` serves: the HMI's users and roles in the data folder,
-        the certificate in ``DATA/opcua/``."""
+        its audit log (``DATA/audit.log``, entries with ``"via": "opcua"``), the certificate in
+        ``DATA/opcua/``."""
+        from cell.hmi.audit import AuditLog
+
         authenticate, rights = auth.hmi_authenticator(data_dir)
         return cls(
             controller,
@@ -149,6 +154,7 @@ class OpcUaServer:
             authenticator=authenticate,
             rights=rights,
             cert_dir=Path(data_dir) / "opcua",
+            audit=AuditLog.in_data_dir(data_dir),
         )
 
     # ------------------------------------------------------------------ life
@@ -348,11 +354,14 @@ class OpcUaServer:
             if refused is not None:
                 return refused
             state = self.controller.packml.state
+            name = command.name.lower()
             if not self.controller.packml.accepts(command):
                 log.info("OPC UA %s refused in %s", command.name, state.name)
+                self._record("command_refused", command=name, state=state.name)
                 return _bad(ua.StatusCodes.BadInvalidState)
             user = auth.current_user()
             self.controller.request(command, f"OPC UA {getattr(user, 'name', '?')}")
+            self._record("command", command=name, state=state.name)
             return []
 
         return call
@@ -380,7 +389,17 @@ class OpcUaServer:
         ev.Comment = comment if isinstance(comment, ua.LocalizedText) else ua.LocalizedText("")
         ev.ClientUserId = getattr(user, "name", None) or ""
         self.status.acknowledge([cond.code])
+        self._record("acknowledge", alarm=cond.code.name, code=int(cond.code))
         return []
+
+    def _record(self, action: str, **fields: Any) -> None:
+        user = auth.current_user()
+        if self._audit is None or not isinstance(user, auth.CellUser):
+            return
+        try:
+            self._audit.write(user.name or "", user.cell_role, action, via="opcua", **fields)
+        except OSError as exc:  # the command stands; the log says why it is not in the trail
+            log.error("OPC UA audit: %s", exc)
 
     async def _refresh(
         self, parent: ua.NodeId, *args: ua.Variant
