@@ -85,6 +85,13 @@ class CellController:
         self._stop = asyncio.Event()
 
     # -------------------------------------------------------------- operator interface
+    def note_links(self, links: dict[str, bool]) -> None:
+        """Each device's link as the composition or an inspection found it (the PLC's is the
+        controller's own: every scan reads it)."""
+        for device, up in links.items():
+            if device != "plc":
+                self.status.set_link(device, up)
+
     def request(self, command: Command, why: str = "operator") -> None:
         """Queue a PackML command (CLI, HMI); it is applied at the next scan."""
         self._pending.append((command, why))
@@ -370,6 +377,7 @@ class CellController:
             details=dict(outcome.details),
             defects=outcome.defects,
         )
+        self.note_links(outcome.links)
         self.status.record_result(result)
         log.info("part %d: %s (%s)", result.serial, result.verdict.value, result.reason)
 

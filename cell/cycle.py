@@ -56,6 +56,8 @@ class Outcome:
     reason: str
     details: dict[str, Any] = field(default_factory=dict)
     defects: tuple[Defect, ...] = ()  # the distinct defects (one per place on the part)
+    # what the cycle learnt of each device's link ("robot", "screen", "camera": up or down)
+    links: dict[str, bool] = field(default_factory=dict)
 
 
 class Inspector(Protocol):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from dataclasses import replace
 
 from fakes import FakePlc, make, run_part, scans, start
 
@@ -157,3 +158,22 @@ async def test_part_taken_away_mid_cycle_is_incomplete_and_frees_the_handshake()
     plc.set(start_request=True)
     out = await run_part(plc, ctl, serial=2)
     assert out.result_valid and out.result_ok
+
+
+async def test_an_inspection_reports_device_links_to_the_status_store():
+    """The HMI and OPC UA show each device's link: the composition notes what it connected, an
+    inspection what it found (here the camera's lost link)."""
+    plc, ctl = make(Verdict.INCOMPLETE)
+    ctl.note_links({"camera": True, "robot": True, "plc": False})
+    assert ctl.status.snapshot().links == {"camera": True, "robot": True}  # PLC: its own
+    inner = ctl._inspector
+
+    async def inspect(part):
+        out = await inner.inspect(part)
+        return replace(out, links={"camera": False, "robot": True})
+
+    ctl._inspector = type("Insp", (), {"inspect": staticmethod(inspect)})()
+    await start(ctl)
+    await run_part(plc, ctl)
+    assert ctl.status.snapshot().links["camera"] is False
+    assert ctl.status.snapshot().links["plc"] is True

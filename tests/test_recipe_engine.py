@@ -168,6 +168,14 @@ async def test_camera_timeout_makes_incomplete_never_ok(setup):
     record, _ = await run(plan, gold, [base.astype(np.uint8)], fail_at=1)
     assert record.outcome.verdict is Verdict.INCOMPLETE
     assert "no frame" in record.outcome.reason
+    # the cycle reports the camera's link as down (the HMI shows it), the others as up
+    assert record.outcome.links == {"robot": True, "screen": True, "camera": False}
+
+
+async def test_a_clean_cycle_reports_every_device_link_up(setup):
+    _, base, gold, plan = setup
+    record, _ = await run(plan, gold, [base.astype(np.uint8)])
+    assert record.outcome.links == {"robot": True, "screen": True, "camera": True}
 
 
 async def test_unalignable_is_incomplete_not_nok(setup):

@@ -177,6 +177,18 @@ class Cell:
             replace(self.config.cell, **settings),
             auto_start=auto_start,
         )
+        # the devices this cell connected are up; an inspection reports what it finds later
+        self.controller.note_links(
+            {
+                name: True
+                for name, device in (
+                    ("screen", self.screen),
+                    ("robot", self.robot),
+                    ("camera", self.camera),
+                )
+                if device is not None
+            }
+        )
 
     async def close(self) -> None:
         for device in (self.robot, self.camera, self.screen, self.plc):

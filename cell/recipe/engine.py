@@ -23,7 +23,16 @@ import numpy as np
 
 from cell.clock import Clock
 from cell.cycle import Defect, Outcome, PartInfo
-from cell.hal import Camera, DeviceError, Frame, PatternScreen, Pose, Robot
+from cell.hal import (
+    Camera,
+    DeviceDisconnected,
+    DeviceError,
+    DeviceTimeout,
+    Frame,
+    PatternScreen,
+    Pose,
+    Robot,
+)
 from cell.recipe.golden import GoldenSet, compare_settings_of
 from cell.recipe.plan import (
     Capture,
@@ -102,6 +111,7 @@ class RecipeEngine:
         }
         moving = False
         failures: list[str] = []
+        failed: DeviceError | None = None  # the device error that ended the cycle
         settings = compare_settings_of(recipe)
         try:
             for step in plan.steps:
@@ -163,6 +173,7 @@ class RecipeEngine:
                     assert_never(step)
         except DeviceError as exc:
             failures.append(str(exc))
+            failed = exc
         except asyncio.CancelledError:
             for t in [*pending, *compares.values()]:
                 t.cancel()
@@ -176,6 +187,7 @@ class RecipeEngine:
         # Placing blobs on the part casts a ray each: off the event loop, which must keep scanning.
         defects = await asyncio.to_thread(self._defects, plan, records)
         outcome = self._decide(records, defects, failures)
+        outcome = replace(outcome, links=self._links_after(failed))
         timings["cycle_s"] = time.perf_counter() - t0
         timings["overhead_s"] = max(
             0.0,
@@ -191,6 +203,20 @@ class RecipeEngine:
             if asyncio.iscoroutine(res):
                 await res
         return record
+
+    def _links_after(self, failed: DeviceError | None) -> dict[str, bool]:
+        """Each device's link as this cycle saw it: up, except the device whose lost link or
+        missed deadline ended the cycle (a refusal or a protective stop is not a lost link)."""
+        links = {"robot": True, "screen": True, "camera": True}
+        if isinstance(failed, DeviceDisconnected | DeviceTimeout):
+            for role, device in (
+                ("robot", self.robot),
+                ("screen", self.screen),
+                ("camera", self.camera),
+            ):
+                if failed.device == getattr(device, "name", role):
+                    links[role] = False
+        return links
 
     async def _show(self, step: ShowPattern) -> None:
         t = time.perf_counter()

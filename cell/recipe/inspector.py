@@ -11,7 +11,7 @@ import asyncio
 import logging
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -117,9 +117,7 @@ class RecipeInspector:
             await asyncio.to_thread(self._store, pid, record)
         details = dict(record.outcome.details)
         details["timings"] = record.timings
-        return Outcome(
-            record.outcome.verdict, record.outcome.reason, details, record.outcome.defects
-        )
+        return replace(record.outcome, details=details)
 
     def _save_images(self, pid: int, record: CycleRecord) -> dict[int, tuple[str | None, ...]]:
         """Every capture's PNG (and overlay, where it has blobs), encoded in parallel: PNG
