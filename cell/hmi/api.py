@@ -21,16 +21,19 @@ if TYPE_CHECKING:
     from cell.hmi.server import HmiServer
 
 
+def _bad_query(error: str) -> web.HTTPBadRequest:
+    return web.HTTPBadRequest(
+        text=json.dumps({"ok": False, "error": error}), content_type="application/json"
+    )
+
+
 def _int(value: str | None, name: str) -> int | None:
     if value in (None, ""):
         return None
     try:
         return int(value)
     except ValueError:
-        raise web.HTTPBadRequest(
-            text=f'{{"ok": false, "error": "{name} must be a whole number"}}',
-            content_type="application/json",
-        ) from None
+        raise _bad_query(f"{name} must be a whole number") from None
 
 
 def _float(value: str | None, name: str) -> float | None:
@@ -39,10 +42,7 @@ def _float(value: str | None, name: str) -> float | None:
     try:
         return float(value)
     except ValueError:
-        raise web.HTTPBadRequest(
-            text=f'{{"ok": false, "error": "{name} must be a number"}}',
-            content_type="application/json",
-        ) from None
+        raise _bad_query(f"{name} must be a number") from None
 
 
 def add_routes(app: web.Application, hmi: HmiServer) -> None:
@@ -168,25 +168,21 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
             (a for a in hmi.status.snapshot().alarms if a.code is AlarmCode.ROBOT_PROTECTIVE_STOP),
             None,
         )
-        refusal = None
+        refusal: tuple[int, str] | None = None
         if alarm is None:
-            refusal = refuse(409, "the robot is not in a protective stop")
+            refusal = (409, "the robot is not in a protective stop")
         elif len(reason) < 3:
-            refusal = refuse(400, "give the reason for the unlock (it goes to the audit log)")
+            refusal = (400, "give the reason for the unlock (it goes to the audit log)")
         elif (age := hmi.clock() - alarm.raised_at) < UNLOCK_AFTER_S:
-            refusal = refuse(
-                409, f"unlock refused until {UNLOCK_AFTER_S:.0f} s after the stop ({age:.1f} s)"
+            refusal = (
+                409,
+                f"unlock refused until {UNLOCK_AFTER_S:.0f} s after the stop ({age:.1f} s)",
             )
         elif hmi.unlock is None:
-            refusal = refuse(501, "this cell offers no protective-stop unlock")
+            refusal = (501, "this cell offers no protective-stop unlock")
         if refusal is not None:
-            audit(
-                request,
-                "unlock_refused",
-                reason=reason,
-                why=json.loads(refusal.text or "{}")["error"],
-            )
-            return refusal
+            audit(request, "unlock_refused", reason=reason, why=refusal[1])
+            return refuse(*refusal)
         assert hmi.unlock is not None
         try:
             await hmi.unlock()
