@@ -157,3 +157,14 @@ async def test_supervise_and_command_cell_run_over_opc_ua(tmp_path):
                 lambda: getattr(alarms.events[-1], "AckedState/Id") is True, 10, "acked event"
             )
             await request(plc_control, "door_close")
+        # The secure endpoint's certificate, made on first start; the commands in the audit log.
+        data = tmp_path / "data"
+        assert (data / "opcua" / "server-cert.der").is_file()
+        assert (data / "opcua" / "server-key.pem").stat().st_mode & 0o077 == 0
+        trail = [json.loads(line) for line in (data / "audit.log").read_text().splitlines()]
+        assert [e["action"] for e in trail if e["action"] != "login"] == [
+            "command",
+            "command_refused",
+            "command",
+            "acknowledge",
+        ]
