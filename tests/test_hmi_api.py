@@ -427,3 +427,34 @@ async def test_a_taken_port_is_refused_and_leaves_nothing_running(rig, tmp_path)
     with pytest.raises(OSError):
         await second.start()
     # conftest fails the test if the live view's task was left running
+
+
+async def test_a_route_that_names_no_right_is_refused_and_unknown_paths_are_404(tmp_path):
+    from aiohttp import web
+
+    UserStore.in_data_dir(tmp_path).add("ada", Role.ADMIN, PASSWORD)
+    _, ctl = make()
+    hmi = HmiServer(ctl, tmp_path, DEVICES)
+
+    async def naked(request: web.Request) -> web.Response:
+        return web.json_response({"secret": True})
+
+    hmi.app.router.add_get("/api/naked", naked)
+    await hmi.start()
+    try:
+        async with client(Rig(hmi, None, ctl, FakeTime()), "ada") as c:
+            assert (await c.get("/api/naked")).status == 403
+            assert (await c.get("/api/nothing-here")).status == 404
+    finally:
+        await hmi.close()
+
+
+async def test_five_wrong_passwords_lock_the_name_for_a_while(rig):
+    async with client(rig) as c:
+        for _ in range(5):
+            bad = {"username": "olga", "password": "wrong guess"}
+            assert (await c.post("/api/login", bad, csrf=False)).status == 401
+        good = {"username": "olga", "password": PASSWORD}
+        assert (await c.post("/api/login", good, csrf=False)).status == 429
+    async with client(rig, "erik"):  # another name is not locked
+        pass
