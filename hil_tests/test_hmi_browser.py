@@ -164,6 +164,7 @@ def test_an_estop_alarm_from_the_plc_twin_is_acknowledged(cell_run, browser):
         expect(page.get_by_test_id("alarm-banner")).to_contain_text("ESTOP")
         expect(page.get_by_test_id("interlock-estop")).to_contain_text("TRIPPED")
         expect(page.get_by_test_id("cmd-clear")).to_be_enabled()
+        expect(page.get_by_test_id("state-hint")).to_contain_text("then Clear")
         expect(page.get_by_test_id("cmd-start")).to_be_disabled()
         shot(page, "overview-estop-alarm")
         row.get_by_test_id("alarm-ack").click()

@@ -174,12 +174,23 @@ function trend(values) {
   line.setAttribute("points", values.map((v, i) => `${i * step},${58 - (v / max) * 54}`).join(" "));
 }
 
+// What the operator does next, by PackML state (the buttons the state allows are enabled).
+const HINTS = {
+  STOPPED: "Reset makes the cell ready.",
+  IDLE: "Start runs the line.",
+  EXECUTE: "Running: parts are inspected as the line presents them.",
+  HELD: "Held: close the door, then Unhold.",
+  ABORTED: "Aborted: remove the cause (see the alarms), then Clear, then Reset.",
+  COMPLETE: "Complete: Reset for the next run.",
+};
+
 function overview(view) {
   banner(view);
   const st = $("state");
   st.textContent = view.state;
   st.className = "state" + (["ABORTED", "ABORTING", "HELD", "HOLDING"].includes(view.state) ? " abnormal" : "");
   $("unit-mode").textContent = view.unit_mode;
+  $("state-hint").textContent = HINTS[view.state] || "";
   $("phase").textContent = view.status.cycle_phase;
   const mayCommand = session && session.rights.includes("command");
   for (const b of document.querySelectorAll("button[data-cmd]")) {
