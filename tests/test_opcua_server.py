@@ -108,8 +108,8 @@ async def call(node: Node, method: Node, *args: Any) -> Any:
     return await node.call_method(method, *args)
 
 
-async def test_browse_the_packml_object_and_read_state(tmp_path):
-    _, ctl = controller()
+async def test_browse_the_packml_object_read_state_and_links(tmp_path):
+    plc, ctl = controller()
     async with serving(ctl, tmp_path) as server, client(server.url) as c:
         assert server.url.startswith("opc.tcp://127.0.0.1:")
         n = await nodes(c)
@@ -138,6 +138,15 @@ async def test_browse_the_packml_object_and_read_state(tmp_path):
             (await a.read_browse_name()).Name for a in await n("PackML.Alarms").get_children()
         }
         assert {c.name for c in AlarmCode} == alarms
+        # Device links, as the status store reports them.
+        await settle(ctl, 1)
+        assert await n("PackML.Status.Links.plc").read_value() is True
+        assert await n("PackML.Status.LinksDown").read_value() == []
+        plc.down = True
+        await settle(ctl, 1)
+        assert await n("PackML.Status.Links.plc").read_value() is False
+        assert await n("PackML.Status.LinksDown").read_value() == ["plc"]
+        assert await n("PackML.Status.StopReason").read_value() == int(AlarmCode.PLC_LINK_LOST)
 
 
 async def test_counters_last_result_and_a_part_event(tmp_path):

@@ -133,6 +133,7 @@ class OpcUaServer:
         self._results_seen = 0
         self._result_events: EventGenerator | None = None
         self._refresh_marks: list[EventGenerator] = []
+        self._links_node: Node | None = None
         self.url = ""
         self.idx = 0
 
@@ -243,8 +244,12 @@ class OpcUaServer:
             ("PackML.Status.CyclePhase", "", V.String),
             ("PackML.Status.AlarmActive", False, V.Boolean),
             ("PackML.Status.StopReason", 0, V.Int32),
+            ("PackML.Status.LinksDown", [], V.String),
         ):
             await self._var(status, path, value, vt)
+        self._links_node = await status.add_object(
+            self.nid("PackML.Status.Links"), ua.QualifiedName("Links", idx)
+        )
         admin = await packml.add_object(self.nid("PackML.Admin"), ua.QualifiedName("Admin", idx))
         for path, value, vt in (
             ("PackML.Admin.ProdProcessedCount", 0, V.Int32),
@@ -491,7 +496,19 @@ class OpcUaServer:
         for result in history[self._results_seen :]:
             await self._part_event(result)
         self._results_seen = len(history)
+        await self._links(snap.links)
         await self._alarms(snap)
+
+    async def _links(self, links: dict[str, bool]) -> None:
+        """``Status/Links/<device>``: a Boolean per device the status store has a link report
+        for, added when the first report comes; ``Status/LinksDown``: those down."""
+        assert self._links_node is not None
+        for device, up in sorted(links.items()):
+            path = f"PackML.Status.Links.{device}"
+            if path not in self._vars:
+                await self._var(self._links_node, path, bool(up), V.Boolean)
+            await self._set(path, bool(up))
+        await self._set("PackML.Status.LinksDown", sorted(d for d, up in links.items() if not up))
 
     async def _part_event(self, result: PartResult) -> None:
         gen = self._result_events
