@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -33,7 +34,8 @@ def small_recipe(tmp_path: Path) -> Path:
     """The demo recipe's first pose under both pattern phases (two exposures, one move)."""
     data = yaml.safe_load((ROOT / "recipes" / "emblem-demo.yaml").read_text())
     data["captures"] = data["captures"][:2]
-    data["part"]["mesh"] = str(ROOT / "recipes" / "parts" / "emblem.ply")
+    (tmp_path / "parts").mkdir(exist_ok=True)  # the mesh beside the recipe, as a recipe names it
+    shutil.copy(ROOT / "recipes" / "parts" / "emblem.ply", tmp_path / "parts" / "emblem.ply")
     path = tmp_path / "emblem-small.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import os
+import shutil
 import signal
 import sqlite3
 import subprocess
@@ -32,7 +33,9 @@ def small_recipe(tmp_path: Path) -> tuple[Path, int]:
     """The emblem recipe cut to its first two captures (a cycle of a few seconds here)."""
     doc = yaml.safe_load((ROOT / "recipes" / "emblem-interlaced-xy.yaml").read_text())
     doc["captures"] = doc["captures"][:CAPTURES]
-    doc["part"]["mesh"] = str(ROOT / "recipes" / doc["part"]["mesh"])
+    mesh = tmp_path / doc["part"]["mesh"]  # the mesh beside the recipe, as the recipe names it
+    mesh.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(ROOT / "recipes" / doc["part"]["mesh"], mesh)
     path = tmp_path / "emblem-2.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path, int(doc["id"])
