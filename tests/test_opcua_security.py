@@ -56,17 +56,34 @@ async def test_secure_endpoint_with_the_cells_own_certificate(tmp_path):
             [ExtendedKeyUsageOID.CLIENT_AUTH],
             {"commonName": "test client"},
         )
-        c = Client(server.url, timeout=5)
-        c.application_uri = "urn:test:client"
-        await c.set_security_string(f"Basic256Sha256,SignAndEncrypt,{cert},{key}")
-        c.set_user("op")
-        c.set_password(PASSWORD)
-        async with c:
+
+        async def secure() -> Client:
+            c = Client(server.url, timeout=5)
+            c.application_uri = "urn:test:client"
+            await c.set_security_string(f"Basic256Sha256,SignAndEncrypt,{cert},{key}")
+            c.set_user("op")
+            c.set_password(PASSWORD)
+            return c
+
+        async with await secure() as c:  # no trust list yet: any client certificate
             n = await nodes(c)
             assert await n("PackML.Status.StateCurrentName").read_value() == "Stopped"
             await call(n("PackML"), n("PackML.Reset"))
         await settle(ctl)
         assert ctl.packml.state is State.IDLE
+
+        # A trust list that does not hold the client's certificate refuses it and keeps it in
+        # rejected/; moved to trusted/, it is accepted.
+        (certs / "trusted").mkdir()
+        (certs / "trusted" / "other.der").write_bytes((certs / "server-cert.der").read_bytes())
+        with pytest.raises(ua.uaerrors.BadCertificateUntrusted):
+            async with await secure():
+                pass
+        [rejected] = list((certs / "rejected").iterdir())
+        rejected.rename(certs / "trusted" / rejected.name)
+        async with await secure() as c:
+            n = await nodes(c)
+            assert await n("PackML.Status.StateCurrentName").read_value() == "Idle"
     # A second start reuses the certificate it made.
     before = (certs / "server-cert.der").read_bytes()
     async with serving(ctl, tmp_path, cert_dir=certs):

@@ -30,7 +30,7 @@ from cell.controller import CellController
 from cell.hmi.alarms import priority_of
 from cell.hmi.view import production
 from cell.opcua import auth
-from cell.opcua.certs import ensure_certificate
+from cell.opcua.certs import ClientTrust, ensure_certificate
 from cell.packml import Command, PackML, State
 from cell.status import AlarmCode, PartResult, StatusSnapshot
 
@@ -172,6 +172,7 @@ class OpcUaServer:
             await s.load_certificate(str(cert))
             await s.load_private_key(str(key))
             policies.append(ua.SecurityPolicyType.Basic256Sha256_SignAndEncrypt)
+            s.set_certificate_validator(ClientTrust(self._cert_dir))
         s.set_security_policy(policies, permission_ruleset=auth.CellRuleset())
         s.set_identity_tokens([ua.AnonymousIdentityToken, ua.UserNameIdentityToken])
         self.idx = await s.register_namespace(NAMESPACE)
