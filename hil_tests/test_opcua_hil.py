@@ -30,7 +30,7 @@ pytestmark = pytest.mark.slow
 
 
 @contextlib.asynccontextmanager
-async def cell_run(data: Path) -> AsyncIterator[dict[str, Any]]:
+async def cell_run(data: Path, *start: str) -> AsyncIterator[dict[str, Any]]:
     UserStore.in_data_dir(data).add("op", Role.OPERATOR, PASSWORD)
     err_path = data / "cell-run.stderr"
     with err_path.open("w") as err:
@@ -39,7 +39,7 @@ async def cell_run(data: Path) -> AsyncIterator[dict[str, Any]]:
             "run",
             "--config",
             "backbone-cell",
-            "--start",
+            *start,
             "--operator-port",
             "0",
             "--opcua",
@@ -90,7 +90,7 @@ async def eventually(predicate: Callable[[], object], timeout_s: float, what: st
 
 
 async def test_supervise_and_command_cell_run_over_opc_ua(tmp_path):
-    async with cell_run(tmp_path / "data") as first:
+    async with cell_run(tmp_path / "data", "--start") as first:
         url = first["opcua"]
         assert url.startswith("opc.tcp://127.0.0.1:") and not url.startswith(
             "opc.tcp://127.0.0.1:0/"
@@ -168,3 +168,30 @@ async def test_supervise_and_command_cell_run_over_opc_ua(tmp_path):
             "command",
             "acknowledge",
         ]
+
+
+async def test_reset_start_and_stop_a_cell_run_without_auto_start(tmp_path):
+    async with cell_run(tmp_path / "data") as first:
+        op = Client(first["opcua"], timeout=10)
+        op.set_user("op")
+        op.set_password(PASSWORD)
+        async with op:
+            idx = await op.get_namespace_index(NAMESPACE)
+
+            def n(path: str) -> Node:
+                return op.get_node(ua.NodeId(path, idx))
+
+            handler = Handler()
+            sub = await op.create_subscription(50, handler)
+            await sub.subscribe_data_change(n("PackML.Status.StateCurrent"))
+            etype = await op.nodes.base_event_type.get_child(f"{idx}:PartResultEventType")
+            await sub.subscribe_events(n("PackML"), etype)
+            await eventually(lambda: handler.states == [int(State.STOPPED)], 10, "Stopped")
+            await n("PackML").call_method(n("PackML.Reset"))
+            await eventually(lambda: handler.states[-1] == int(State.IDLE), 10, "Idle")
+            await n("PackML").call_method(n("PackML.Start"))
+            await eventually(lambda: handler.states[-1] == int(State.EXECUTE), 10, "Execute")
+            await eventually(lambda: handler.events, 60, "a part event")
+            await n("PackML").call_method(n("PackML.Stop"))
+            await eventually(lambda: handler.states[-1] == int(State.STOPPED), 10, "Stopped")
+            assert await n("PackML.AvailableCommands").read_value() == ["Reset", "Abort"]
