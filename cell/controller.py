@@ -16,13 +16,14 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from enum import StrEnum
 
 from cell.clock import Clock
 from cell.config import CellSettings
 from cell.cycle import Inspector, Outcome, PartInfo
-from cell.hal import DeviceError, Plc, PlcInputs, PlcOutputs, PlcResult
+from cell.hal import DeviceError, Plc, PlcInputs, PlcOutputs, PlcResult, RobotSafety
 from cell.packml import Command, InvalidCommand, PackML, State
 from cell.status import AlarmCode, CellStatus, PartResult, Verdict
 
@@ -65,8 +66,13 @@ class CellController:
         clock: Clock,
         settings: CellSettings | None = None,
         auto_start: bool = False,
+        robot_safety: Callable[[], Awaitable[RobotSafety]] | None = None,
     ) -> None:
         self._plc = plc
+        # The robot's safety state, asked only when a protective stop's alarm needs it (a
+        # clear or reset checks the stop is gone; nothing resets it by itself).
+        self._robot_safety = robot_safety
+        self._robot_stopped = False
         self._inspector = inspector
         self.status = status
         self._clock = clock
@@ -251,7 +257,22 @@ class CellController:
             present.add(AlarmCode.ESTOP)
         if i is not None and not i.door_closed:
             present.add(AlarmCode.DOOR_OPEN)
+        if self._robot_stopped:
+            present.add(AlarmCode.ROBOT_PROTECTIVE_STOP)
         return present
+
+    async def _check_robot_stop(self) -> None:
+        """Before a clear or reset: is the robot's protective stop still there? (Unknown when
+        the robot cannot be asked: then it stays, as any alarm whose condition is not known to
+        be gone.)"""
+        if not self._robot_stopped or self._robot_safety is None:
+            return
+        try:
+            safety = await asyncio.wait_for(self._robot_safety(), 5.0)
+        except (DeviceError, TimeoutError) as exc:
+            log.warning("robot safety unknown (%s): the protective stop stays", exc)
+            return
+        self._robot_stopped = safety.protective_stopped
 
     def _blocking_conditions(self) -> list[str]:
         return sorted(c.name for c in self._present_conditions())
@@ -267,11 +288,13 @@ class CellController:
             await self._cancel_cycle("held (door opened)", keep_part=True)
             self.packml.state_complete()
         elif state is State.CLEARING:
+            await self._check_robot_stop()
             left = self.status.reset_alarms(self._present_conditions())
             if left:
                 log.warning("alarms still present after clear: %s", [c.name for c in left])
             self.packml.state_complete()
         elif state is State.RESETTING:
+            await self._check_robot_stop()
             self.status.reset_alarms(self._present_conditions())
             self._phase = Phase.WAIT_PART
             self._cycle = None
@@ -379,6 +402,15 @@ class CellController:
         )
         self.note_links(outcome.links)
         self.status.record_result(result)
+        if outcome.protective_stop:
+            # the robot stopped itself: the cell stops too, until an engineer has unlocked the
+            # robot and an operator clears the alarm (nothing here unlocks or resets it)
+            self._robot_stopped = True
+            if self.status.raise_alarm(
+                AlarmCode.ROBOT_PROTECTIVE_STOP, f"robot protective stop: {outcome.reason}"
+            ):
+                log.error("robot protective stop (part %d): %s", result.serial, outcome.reason)
+            self._abort("robot protective stop")
         log.info("part %d: %s (%s)", result.serial, result.verdict.value, result.reason)
 
     async def _cancel_cycle(self, why: str, keep_part: bool = False) -> None:

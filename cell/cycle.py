@@ -58,6 +58,7 @@ class Outcome:
     defects: tuple[Defect, ...] = ()  # the distinct defects (one per place on the part)
     # what the cycle learnt of each device's link ("robot", "screen", "camera": up or down)
     links: dict[str, bool] = field(default_factory=dict)
+    protective_stop: bool = False  # the robot stopped itself during the cycle
 
 
 class Inspector(Protocol):

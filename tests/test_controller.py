@@ -11,7 +11,7 @@ from cell.clock import ManualClock
 from cell.config import CellSettings
 from cell.controller import CellController
 from cell.hal import PlcResult
-from cell.packml import State
+from cell.packml import Command, State
 from cell.status import AlarmCode, CellStatus, Verdict
 
 
@@ -177,3 +177,40 @@ async def test_an_inspection_reports_device_links_to_the_status_store():
     await run_part(plc, ctl)
     assert ctl.status.snapshot().links["camera"] is False
     assert ctl.status.snapshot().links["plc"] is True
+
+
+async def test_a_robot_protective_stop_aborts_and_stays_until_the_robot_is_unlocked():
+    """The robot stopped itself mid-cycle: the part is INCOMPLETE, the cell aborts with the
+    ROBOT_PROTECTIVE_STOP alarm, and an operator's Clear removes it only once the robot reports
+    the stop gone (an engineer's unlock); nothing resets it by itself."""
+    from cell.cycle import Outcome
+    from cell.hal import RobotSafety
+
+    robot = {"stopped": True}
+
+    async def safety():
+        return RobotSafety(protective_stopped=robot["stopped"], emergency_stopped=False)
+
+    plc, ctl = make(Verdict.INCOMPLETE)
+    ctl._robot_safety = safety
+
+    class Stops:
+        async def inspect(self, part):
+            return Outcome(Verdict.INCOMPLETE, "moveJ ended in a protective stop", {}, (), {},
+                           protective_stop=True)  # fmt: skip
+
+    ctl._inspector = Stops()
+    await start(ctl)
+    out = await run_part(plc, ctl)
+    assert not out.result_ok and out.last_result == PlcResult.INCOMPLETE  # never an OK
+    await scans(ctl, 3)
+    assert ctl.packml.state is State.ABORTED
+    assert ctl.status.has_alarm(AlarmCode.ROBOT_PROTECTIVE_STOP)
+    ctl.request(Command.CLEAR)
+    await scans(ctl, 4)
+    assert ctl.status.has_alarm(AlarmCode.ROBOT_PROTECTIVE_STOP)  # still stopped: it stays
+    assert ctl.packml.state is State.STOPPED  # cleared, the alarm latched
+    robot["stopped"] = False  # an engineer unlocked the robot
+    ctl.request(Command.RESET)
+    await scans(ctl, 4)
+    assert not ctl.status.has_alarm(AlarmCode.ROBOT_PROTECTIVE_STOP)

@@ -302,3 +302,21 @@ async def test_each_phase_is_on_screen_when_its_capture_is_taken(tmp_path):
     assert log.count("move end") == 1
     # the second phase's switch had no move to hide behind: it is the screen's time, not motion
     assert record.timings["screen_s"] > 0
+
+
+async def test_a_protective_stop_mid_move_is_incomplete_and_says_so(setup):
+    from cell.hal import ProtectiveStop
+
+    _, base, gold, plan = setup
+    log = Log()
+    robot = FakeRobot(log)
+
+    async def stopped(pose, speed_m_s=0.25, accel_m_s2=1.2):
+        raise ProtectiveStop("robot", "moveL ended in a protective stop")
+
+    robot.move_pose = stopped
+    engine = RecipeEngine(robot, FakeScreen(log), FakeCamera(log, [base]), ManualClock())
+    record = await engine.run(plan, gold, PartInfo(1, 1))
+    assert record.outcome.verdict is Verdict.INCOMPLETE
+    assert record.outcome.protective_stop and "protective stop" in record.outcome.reason
+    assert record.outcome.links["robot"] is True  # a stop is not a lost link

@@ -176,6 +176,7 @@ class Cell:
             self.clock,
             replace(self.config.cell, **settings),
             auto_start=auto_start,
+            robot_safety=None if self.robot is None else self.robot.safety,
         )
         # the devices this cell connected are up; an inspection reports what it finds later
         self.controller.note_links(

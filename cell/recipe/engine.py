@@ -31,6 +31,7 @@ from cell.hal import (
     Frame,
     PatternScreen,
     Pose,
+    ProtectiveStop,
     Robot,
 )
 from cell.recipe.golden import GoldenSet, compare_settings_of
@@ -187,7 +188,11 @@ class RecipeEngine:
         # Placing blobs on the part casts a ray each: off the event loop, which must keep scanning.
         defects = await asyncio.to_thread(self._defects, plan, records)
         outcome = self._decide(records, defects, failures)
-        outcome = replace(outcome, links=self._links_after(failed))
+        outcome = replace(
+            outcome,
+            links=self._links_after(failed),
+            protective_stop=isinstance(failed, ProtectiveStop),
+        )
         timings["cycle_s"] = time.perf_counter() - t0
         timings["overhead_s"] = max(
             0.0,
