@@ -4,7 +4,7 @@ VENV  ?= .venv
 BIN   := $(VENV)/bin
 STAMP := $(VENV)/.bootstrapped
 
-.PHONY: setup demo demo-backbone test check lint format typecheck layering unit hil lock clean
+.PHONY: setup demo demo-backbone test check lint format typecheck layering unit hil fuzz lock clean
 
 # The main job: a short simulated shift of the cell in cell/data/sim-cell.yaml (every device
 # behind its real wire, teach included) on the emblem's demo recipe, ending with the report's
@@ -45,6 +45,13 @@ unit: setup
 
 hil: setup
 	$(BIN)/pytest hil_tests
+
+# Property-based fuzzing of every parser, >= 10,000 generated inputs a property (tests/fuzz,
+# docs/reliability.md); `make test` runs the same properties on a derandomized few hundred.
+# FUZZ_ARGS adds pytest options (e.g. --hypothesis-show-statistics).
+FUZZ_ARGS ?=
+fuzz: setup
+	HYPOTHESIS_PROFILE=fuzz $(BIN)/pytest tests/fuzz -q $(FUZZ_ARGS)
 
 lock: setup
 	{ echo "# Exact versions installed by scripts/bootstrap.sh (pip freeze of a working .venv). Update with: make lock"; \
