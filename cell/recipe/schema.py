@@ -8,7 +8,7 @@ before anything moves. Values are then held in frozen dataclasses.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 from cell.hal import PATTERN_KINDS, PatternKind, PixelFormat, Roi
@@ -128,6 +128,7 @@ class _Checker:
         if node is None:
             if default is None:
                 self.fail(None, f"{path}.{key}", "required")
+                return lo  # a placeholder: parse raises once every field is read
             return default
         v = node.value
         ok = isinstance(v, int | float) and not isinstance(v, bool)
@@ -204,6 +205,44 @@ def _shift(c: _Checker, node: Node | None, path: str) -> tuple[float, float]:
     return (c.number(m, "x", path, 0.0, top, 0.0), c.number(m, "y", path, 0.0, top, 0.0))
 
 
+def _climbs_out(path: PurePosixPath) -> bool:
+    """Whether a relative path leaves the folder it is resolved against (``a/../../b``)."""
+    depth = 0
+    for part in path.parts:
+        depth += -1 if part == ".." else (0 if part == "." else 1)
+        if depth < 0:
+            return True
+    return False
+
+
+def _check_path(
+    c: _Checker, m: dict[str, Node], key: str, path: str, value: str, recipe: Path | None
+) -> None:
+    """A file the recipe names, resolved against the recipe's folder: ``part.mesh`` (read only)
+    must be relative; ``golden.path`` (written by a teach) must stay inside that folder, named
+    relative to it or, for a recipe read from a file, absolute inside its folder
+    (docs/decisions/0006-paths-stay-in-their-folders.md)."""
+    if not value or value.startswith("builtin:"):
+        return
+    node = m.get(key)
+    where = f"{path}.{key}"
+    if "\x00" in value:
+        c.fail(node, where, "a path cannot hold a NUL character")
+    elif PurePosixPath(value).is_absolute():
+        folder = recipe.parent.resolve() if recipe is not None else None
+        if path != "golden" or folder is None or not Path(value).resolve().is_relative_to(folder):
+            c.fail(node, where, f"{value!r} is absolute; name it relative to the recipe's folder")
+    elif path == "golden" and _climbs_out(PurePosixPath(value)):
+        c.fail(node, where, f"{value!r} leaves the recipe's folder; golden data stays inside it")
+
+
+def _check_name(c: _Checker, m: dict[str, Node], name: str) -> None:
+    """The name is one file name: a cell keeps the golden set in ``DATA/golden/NAME-vVERSION``."""
+    odd = any(ch in "/\\" or ord(ch) < 0x20 or ord(ch) == 0x7F for ch in name)
+    if name and (odd or name.strip() in ("", ".", "..")):
+        c.fail(m.get("name"), "recipe.name", f"{name!r} is not one file name (no /, \\, control)")
+
+
 def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
     c = _Checker()
     top = c.mapping(
@@ -229,10 +268,12 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
         c.fail(schema, "schema", f"this cell reads {SCHEMA!r}, got {schema.value!r}")
     rid = c.number(top, "id", "recipe", 1, 65535, integer=True)
     name = c.text(top, "name", "recipe")
+    _check_name(c, top, name)
     version = c.number(top, "version", "recipe", 1, 1 << 31, integer=True)
 
     pm = c.mapping(top.get("part"), "part", {"mesh", "material"})
     part = PartSpec(c.text(pm, "mesh", "part"), c.choice(pm, "material", "part", MATERIALS))
+    _check_path(c, pm, "mesh", "part", part.mesh, path)
 
     pt = c.mapping(
         top.get("pattern"), "pattern", {"kind", "rog_mm", "levels", "colour", "brightness_pct"}
@@ -316,6 +357,7 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
 
     gm = c.mapping(top.get("golden"), "golden", {"path", "version"})
     golden = GoldenRef(c.text(gm, "path", "golden"), c.text(gm, "version", "golden", "") or None)
+    _check_path(c, gm, "path", "golden", golden.path, path)
     if c.errors:
         raise SchemaError(source, c.errors)
     extra: dict[str, Any] = {k: top[k].plain() for k in ("notes", "plan") if k in top}
@@ -338,7 +380,7 @@ def load_recipe(path: str | Path) -> Recipe:
     """Read and validate a recipe file; raises :class:`SchemaError` naming line and field."""
     p = Path(path)
     try:
-        text = p.read_text()
-    except OSError as exc:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
         raise SchemaError(str(p), [f"cannot read: {exc}"]) from exc
     return parse(load(text, str(p)), str(p), p.resolve())

@@ -34,12 +34,20 @@ class Node:
         return self.value
 
 
-def _convert(node: yaml.Node, source: str) -> Node:
+def _convert(node: yaml.Node, source: str, seen: set[int]) -> Node:
     line = node.start_mark.line + 1
+    if isinstance(node, yaml.MappingNode | yaml.SequenceNode):
+        # An alias (*name) makes the composer hand back the anchored node again: a recursive
+        # one would never end, a nested one grows exponentially ("billion laughs").
+        if id(node) in seen:
+            raise SchemaError(
+                source, [f"line {line}: a YAML alias repeats a mapping or list; write it out"]
+            )
+        seen.add(id(node))
     if isinstance(node, yaml.MappingNode):
         out: dict[str, Node] = {}
         for key_node, value_node in node.value:
-            key = yaml.safe_load(yaml.serialize(key_node))
+            key = _scalar(key_node, source)
             if not isinstance(key, str):
                 raise SchemaError(
                     source, [f"line {key_node.start_mark.line + 1}: keys must be text"]
@@ -48,18 +56,30 @@ def _convert(node: yaml.Node, source: str) -> Node:
                 raise SchemaError(
                     source, [f"line {key_node.start_mark.line + 1}: duplicate key {key!r}"]
                 )
-            out[key] = _convert(value_node, source)
+            out[key] = _convert(value_node, source, seen)
         return Node(out, line)
     if isinstance(node, yaml.SequenceNode):
-        return Node([_convert(v, source) for v in node.value], line)
-    return Node(yaml.safe_load(yaml.serialize(node)), line)
+        return Node([_convert(v, source, seen) for v in node.value], line)
+    return Node(_scalar(node, source), line)
+
+
+def _scalar(node: yaml.Node, source: str) -> Any:
+    """A node's plain value by PyYAML's safe constructors, which raise more than YAMLError on
+    some tagged values (``!!timestamp x`` is an AttributeError inside PyYAML)."""
+    try:
+        return yaml.safe_load(yaml.serialize(node))
+    except Exception as exc:
+        line = node.start_mark.line + 1
+        raise SchemaError(source, [f"line {line}: not valid YAML: {exc}"]) from exc
 
 
 def load(text: str, source: str) -> Node:
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError as exc:
+        if root is None:
+            raise SchemaError(source, ["the document is empty"])
+        return _convert(root, source, set())
+    except yaml.YAMLError as exc:  # also a scalar's tag or value, read while converting
         raise SchemaError(source, [f"not valid YAML: {exc}"]) from exc
-    if root is None:
-        raise SchemaError(source, ["the document is empty"])
-    return _convert(root, source)
+    except RecursionError:
+        raise SchemaError(source, ["not valid YAML: nested too deeply"]) from None
