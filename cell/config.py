@@ -6,6 +6,7 @@ names the offending field in every error, before anything connects or moves.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -80,8 +81,13 @@ def _fail(source: str, where: str, msg: str) -> ConfigError:
     return ConfigError(f"{source}: {where}: {msg}")
 
 
+def _field(where: str, key: Any) -> str:
+    """``where.key``, or ``where['odd key']`` for a key that is not a plain name."""
+    return f"{where}.{key}" if isinstance(key, str) and key.isidentifier() else f"{where}[{key!r}]"
+
+
 def _number(source: str, where: str, value: Any, *, positive: bool = True) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise _fail(source, where, f"expected a number, got {value!r}")
     if positive and value <= 0:
         raise _fail(source, where, f"must be > 0, got {value!r}")
@@ -94,7 +100,7 @@ def parse(data: Any, source: str = "<config>", base_dir: Path | None = None) -> 
         raise _fail(source, "top level", "expected a mapping with 'cell' and 'devices'")
     unknown = set(data) - {"cell", "devices", "recipes_dir", "recipes", "data_dir"}
     if unknown:
-        raise _fail(source, "top level", f"unknown keys {sorted(unknown)}")
+        raise _fail(source, "top level", f"unknown keys {sorted(unknown, key=repr)}")
 
     raw_cell = data.get("cell", {}) or {}
     if not isinstance(raw_cell, dict):
@@ -102,9 +108,14 @@ def parse(data: Any, source: str = "<config>", base_dir: Path | None = None) -> 
     defaults = CellSettings()
     settings: dict[str, Any] = {}
     for key, value in raw_cell.items():
-        if not hasattr(defaults, key):
-            raise _fail(source, f"cell.{key}", f"unknown setting; known: {sorted(vars(defaults))}")
-        settings[key] = str(value) if key == "name" else _number(source, f"cell.{key}", value)
+        if key not in CellSettings.__dataclass_fields__:
+            raise _fail(
+                source, _field("cell", key), f"unknown setting; known: {sorted(vars(defaults))}"
+            )
+        if key == "name":
+            settings[key] = _name(source, "cell.name", value)
+        else:
+            settings[key] = _number(source, f"cell.{key}", value)
     cell = CellSettings(**settings)
 
     raw_devices = data.get("devices")
@@ -124,25 +135,35 @@ def parse(data: Any, source: str = "<config>", base_dir: Path | None = None) -> 
         twin_raw = raw.get("twin", {}) or {}
         if not isinstance(twin_raw, dict):
             raise _fail(source, f"{where}.twin", "expected a mapping (spawn, args)")
+        if set(twin_raw) - {"spawn", "args"}:
+            extra_keys = sorted(set(twin_raw) - {"spawn", "args"}, key=repr)
+            raise _fail(source, f"{where}.twin", f"unknown keys {extra_keys}; known: args, spawn")
+        spawn = twin_raw.get("spawn", False)
+        if not isinstance(spawn, bool):
+            raise _fail(source, f"{where}.twin.spawn", f"expected true or false, got {spawn!r}")
         args = twin_raw.get("args", [])
-        if not isinstance(args, list):
+        if not isinstance(args, list) or not all(
+            isinstance(a, str | int | float) and not isinstance(a, bool) for a in args
+        ):
             raise _fail(source, f"{where}.twin.args", "expected a list of strings")
-        twin = TwinSpec(spawn=bool(twin_raw.get("spawn", False)), args=tuple(str(a) for a in args))
+        twin = TwinSpec(spawn=spawn, args=tuple(str(a) for a in args))
         options = {k: v for k, v in raw.items() if k not in ("backend", "twin")}
         devices[name] = DeviceConfig(name, str(backend), options, twin)
     extra = set(raw_devices) - set(DEVICES)
     if extra:
-        raise _fail(source, "devices", f"unknown devices {sorted(extra)}; known: {DEVICES}")
+        raise _fail(
+            source, "devices", f"unknown devices {sorted(extra, key=repr)}; known: {DEVICES}"
+        )
 
-    recipes = _path(data.get("recipes_dir", "recipes"), base_dir)
+    recipes = _path(source, "recipes_dir", data.get("recipes_dir", "recipes"), base_dir)
     files_raw = data.get("recipes", []) or []
     if not isinstance(files_raw, list) or not all(isinstance(f, str) for f in files_raw):
         raise _fail(source, "recipes", "expected a list of recipe file paths")
-    files = tuple(_path(f, base_dir) for f in files_raw)
-    for f in files:
+    files = tuple(_path(source, f"recipes[{i}]", f, base_dir) for i, f in enumerate(files_raw))
+    for i, f in enumerate(files):
         if not f.is_file():
-            raise _fail(source, "recipes", f"no recipe file {f}")
-    data_dir = Path(str(data.get("data_dir", f"runs/{cell.name}")))
+            raise _fail(source, f"recipes[{i}]", f"no recipe file {f}")
+    data_dir = _inside(source, "data_dir", data.get("data_dir", f"runs/{cell.name}"))
     return CellConfig(
         source=source,
         cell=cell,
@@ -153,11 +174,38 @@ def parse(data: Any, source: str = "<config>", base_dir: Path | None = None) -> 
     )
 
 
-def _path(value: Any, base_dir: Path | None) -> Path:
-    """A path from the config: absolute as it is; relative, the first that exists beside the
-    config file, from the current folder, or in the repository (the built-in configs live in
-    cell/data/ and name repository paths such as recipes/)."""
-    p = Path(str(value))
+def _name(source: str, where: str, value: Any) -> str:
+    """The cell's name: one file name (the default data folder is ``runs/NAME``)."""
+    if isinstance(value, bool) or not isinstance(value, str | int):
+        raise _fail(source, where, f"expected text, got {value!r}")
+    name = str(value)
+    odd = any(ch in "/\\" or ord(ch) < 0x20 or ord(ch) == 0x7F for ch in name)
+    if odd or name.strip() in ("", ".", ".."):
+        raise _fail(source, where, f"{name!r} is not one file name (no /, \\, control)")
+    return name
+
+
+def _inside(source: str, where: str, value: Any) -> Path:
+    """A path as written: absolute, or relative without climbing out of its folder."""
+    if not isinstance(value, str) or not value or "\x00" in value:
+        raise _fail(source, where, f"expected a path, got {value!r}")
+    p = Path(value)
+    depth = 0
+    for part in () if p.is_absolute() else p.parts:
+        depth += -1 if part == ".." else 1
+        if depth < 0:
+            raise _fail(source, where, f"{value!r} leaves its folder; use an absolute path")
+    return p
+
+
+def _path(source: str, where: str, value: Any, base_dir: Path | None) -> Path:
+    """A path from the config: absolute as it is (the integrator's choice, such as
+    /var/lib/inspection-cell); relative, the first that exists beside the config file, from the
+    current folder, or in the repository (the built-in configs live in cell/data/ and name
+    repository paths such as recipes/). A relative path stays inside the folder it is resolved
+    against: one that climbs out with ``..`` is refused
+    (docs/decisions/0006-paths-stay-in-their-folders.md)."""
+    p = _inside(source, where, value)
     if p.is_absolute():
         return p
     for base in (base_dir, Path.cwd(), REPOSITORY):
@@ -180,12 +228,14 @@ def load(path: str | Path | None = None) -> CellConfig:
     else:
         p = Path(path)
         try:
-            text = p.read_text()
-        except OSError as exc:
+            text = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
             raise ConfigError(f"{p}: cannot read config: {exc}") from exc
         source, base = str(p), p.parent
     try:
         data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
+    except RecursionError:
+        raise ConfigError(f"{source}: not valid YAML: nested too deeply") from None
+    except Exception as exc:  # YAMLError, and what PyYAML's constructors raise on bad tags
         raise ConfigError(f"{source}: not valid YAML: {exc}") from exc
     return parse(data, source, base)
