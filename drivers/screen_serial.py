@@ -250,11 +250,14 @@ class SerialPatternScreen(DeviceBase):
     def _brightness_once(self) -> float:
         text = self._command(P.Command.BRIGHTNESS_Q.value).text
         try:
-            return float(text)
+            value = float(text)
         except ValueError:
             raise DeviceProtocolError(
                 self.name, f"BRIG? answer is not a number: {text!r}"
             ) from None
+        if not (math.isfinite(value) and 0.0 <= value <= 100.0):
+            raise DeviceProtocolError(self.name, f"BRIG? answer is not in 0..100: {text!r}")
+        return value
 
     def _display_once(self) -> DisplayState:
         text = self._command(P.Command.DISPLAY_Q.value).text

@@ -340,9 +340,32 @@ def format_display(state: DisplayState, image: ImageHeader | None = None) -> str
     return " ".join(words)
 
 
+def _uint(fields: dict[str, str], key: str, lo: int = 0, hi: int | None = None) -> int:
+    word = fields[key]
+    if not (word.isascii() and word.isdigit()):
+        raise AnswerError(f"display state: {key}={word[:24]!r} is not an unsigned integer")
+    value = int(word)
+    if value < lo or (hi is not None and value > hi):
+        raise AnswerError(f"display state: {key}={value} is out of range {lo}..{hi or ''}")
+    return value
+
+
+def _real(fields: dict[str, str], key: str, lo: float, hi: float) -> float:
+    word = fields[key]
+    try:
+        value = float(word)
+    except ValueError:
+        raise AnswerError(f"display state: {key}={word[:24]!r} is not a number") from None
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise AnswerError(f"display state: {key}={word[:24]} is out of range {lo}..{hi}")
+    return value
+
+
 def parse_display(text: str) -> DisplayState:
     """A ``DISP?`` answer text as a :class:`DisplayState`. Unknown keys are ignored (a newer
-    firmware may add some); a missing or malformed key raises :class:`AnswerError`."""
+    firmware may add some); a missing or malformed key, or a value the firmware cannot report
+    (a negative size, a brightness over 100, a shift of a whole region), raises
+    :class:`AnswerError` naming the key."""
     try:
         fields = dict(word.split("=", 1) for word in text.split())
         source = fields["source"]
@@ -353,23 +376,34 @@ def parse_display(text: str) -> DisplayState:
             kind = fields["kind"]
             if kind not in PATTERN_KINDS:
                 raise AnswerError(f"unknown pattern kind {kind!r}")
+            if fields["colour"] not in ("0", "1"):
+                raise AnswerError(f"display state: colour={fields['colour'][:8]!r} is not 0 or 1")
+            cell_px = _uint(fields, "cell", 1)
+            shift = (0, 0)
+            if "sx" in fields or "sy" in fields:
+                shift = (_uint(fields, "sx", 0, cell_px - 1), _uint(fields, "sy", 0, cell_px - 1))
             pattern = PatternSpec(
                 kind,
-                int(fields["cell"]),
-                int(fields["levels"]),
+                cell_px,
+                _uint(fields, "levels", 1, MAX_LEVELS),
                 fields["colour"] == "1",
-                (int(fields.get("sx", 0)), int(fields.get("sy", 0))),
+                shift,
             )
-        crc = int(fields["crc"], 16) if "crc" in fields else None
+        crc = None
+        if "crc" in fields:
+            word = fields["crc"].lower()
+            if len(word) != 8 or any(ch not in "0123456789abcdef" for ch in word):
+                raise AnswerError(f"display state: crc={word[:12]!r} is not 8 hex digits")
+            crc = int(word, 16)
         return DisplayState(
             source=cast(Literal["pattern", "image", "blank"], source),
-            brightness_pct=float(fields["bright"]),
-            since_s=float(fields["since"]),
-            width_px=int(fields["w"]),
-            height_px=int(fields["h"]),
+            brightness_pct=_real(fields, "bright", 0.0, 100.0),
+            since_s=_real(fields, "since", 0.0, math.inf),
+            width_px=_uint(fields, "w", 1),
+            height_px=_uint(fields, "h", 1),
             pattern=pattern,
             image_crc32=crc,
-            sequence=int(fields["seq"]),
+            sequence=_uint(fields, "seq"),
         )
     except (KeyError, ValueError) as exc:
         if isinstance(exc, AnswerError):
