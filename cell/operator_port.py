@@ -34,7 +34,14 @@ def operator_server(
 
     def acknowledge(args: dict[str, Any]) -> dict[str, Any]:
         codes = args.get("codes")
-        controller.status.acknowledge(None if codes is None else [AlarmCode(int(c)) for c in codes])
+        known = {int(c) for c in AlarmCode}
+        if codes is not None and not (
+            isinstance(codes, list)
+            and all(isinstance(c, int) and not isinstance(c, bool) and c in known for c in codes)
+        ):
+            # checked whole before any alarm is marked: a bad list acknowledges none
+            raise ValueError(f"codes must be a list of alarm codes {sorted(known)}, got {codes!r}")
+        controller.status.acknowledge(None if codes is None else [AlarmCode(c) for c in codes])
         return {"alarms": [a.to_dict() for a in controller.status.snapshot().alarms]}
 
     return ControlServer(

@@ -51,6 +51,8 @@ class ControlServer(LoopbackServer):
                 raise ValueError('a request is an object with a "cmd" string')
         except ValueError as exc:
             return {"ok": False, "error": f"bad request: {exc}"}
+        except RecursionError:  # json nests one frame a level: "[[[[..." a megabyte long
+            return {"ok": False, "error": "bad request: JSON nested too deeply"}
         name = request.pop("cmd")
         handler = self._handlers.get(name)
         if handler is None:
