@@ -31,6 +31,21 @@ def _check_len(what: str, values: Sequence[object], count: int) -> None:
         raise ValueError(f"{what}: expected {count} values, got {len(values)}")
 
 
+def _check_bits(what: str, values: Sequence[object], count: int) -> None:
+    _check_len(what, values, count)
+    for i, v in enumerate(values[:count]):
+        if v not in (0, 1):  # True, False, 0, 1
+            raise ValueError(f"{what}: entry {i} holds {v!r}, not a bit")
+
+
+def _check_words(what: str, values: Sequence[object], count: int) -> None:
+    """A register block as the wire carries it: 16-bit unsigned words."""
+    _check_len(what, values, count)
+    for i, v in enumerate(values[:count]):
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 0xFFFF:
+            raise ValueError(f"{what}: register {i} holds {v!r}, not a 16-bit word")
+
+
 def encode_inputs(inputs: PlcInputs) -> tuple[list[bool], list[int]]:
     """(discrete inputs, input registers) as the PLC serves them."""
     bits = [False] * DISCRETE_INPUTS.count
@@ -51,9 +66,11 @@ def encode_inputs(inputs: PlcInputs) -> tuple[list[bool], list[int]]:
 
 def decode_inputs(bits: Sequence[bool], registers: Sequence[int]) -> PlcInputs:
     """A :class:`PlcInputs` from the discrete-input and input-register blocks (extra entries,
-    e.g. the padding of a bit read to a whole byte, are ignored)."""
-    _check_len("discrete inputs", bits, DISCRETE_INPUTS.count)
-    _check_len("input registers", registers, INPUT_REGISTERS.count)
+    e.g. the padding of a bit read to a whole byte, are ignored). Raises ValueError naming the
+    block and entry when a block is short or holds something no wire carries (a register
+    outside 0..65535, a bit that is not 0 or 1)."""
+    _check_bits("discrete inputs", bits, DISCRETE_INPUTS.count)
+    _check_words("input registers", registers, INPUT_REGISTERS.count)
     return PlcInputs(
         part_present=bool(bits[DiscreteInput.PART_PRESENT]),
         start_request=bool(bits[DiscreteInput.START_REQUEST]),
@@ -100,10 +117,11 @@ def encode_outputs(outputs: PlcOutputs) -> tuple[list[bool], list[int]]:
 def decode_outputs(coils: Sequence[bool], registers: Sequence[int]) -> PlcOutputs:
     """A :class:`PlcOutputs` from the coil and holding-register blocks.
 
-    Raises ValueError when the last-result register holds a code outside :class:`PlcResult`.
+    Raises ValueError when the last-result register holds a code outside :class:`PlcResult`,
+    and as :func:`decode_inputs` does for a short block or a value no wire carries.
     """
-    _check_len("coils", coils, COILS.count)
-    _check_len("holding registers", registers, HOLDING_REGISTERS.count)
+    _check_bits("coils", coils, COILS.count)
+    _check_words("holding registers", registers, HOLDING_REGISTERS.count)
     code = int(registers[HoldingRegister.LAST_RESULT])
     if code not in PlcResult._value2member_map_:
         raise ValueError(f"last_result register holds {code}, not a PlcResult code")
