@@ -101,17 +101,20 @@ def frame_height(width_px: int, height_px: int) -> int:
 
 
 def _digits(stamp: FrameStamp) -> list[int]:
-    body = _PAYLOAD.pack(
-        MAGIC,
-        VERSION,
-        stamp.sequence & 0xFFFFFFFF,
-        stamp.exposure_start_ns,
-        stamp.exposure_us & 0xFFFFFFFF,
-        stamp.generation & 0xFFFF,
-        stamp.width_px,
-        stamp.height_px,
-        _FORMAT_CODES[stamp.pixel_format],
-    )
+    try:
+        body = _PAYLOAD.pack(
+            MAGIC,
+            VERSION,
+            stamp.sequence & 0xFFFFFFFF,
+            stamp.exposure_start_ns,
+            stamp.exposure_us & 0xFFFFFFFF,
+            stamp.generation & 0xFFFF,
+            stamp.width_px,
+            stamp.height_px,
+            _FORMAT_CODES[stamp.pixel_format],
+        )
+    except (struct.error, KeyError) as exc:  # a size over 65535, a start outside int64
+        raise ValueError(f"stamp {stamp} cannot be written: {exc}") from None
     raw = body + struct.pack(">I", zlib.crc32(body))
     return [d for b in raw for d in (b >> 4, b & 0xF)]
 
@@ -139,6 +142,14 @@ def read_stamp(frame: np.ndarray) -> FrameStamp:
 
     Raises :class:`StampError` when the strip is missing or its CRC does not match.
     """
+    if (
+        not isinstance(frame, np.ndarray)
+        or frame.dtype != np.uint8
+        or frame.ndim not in (2, 3)
+        or (frame.ndim == 3 and frame.shape[2] == 0)
+    ):
+        shape, dtype = getattr(frame, "shape", None), getattr(frame, "dtype", type(frame))
+        raise StampError(f"frame {shape} of {dtype}: not a (H, W) or (H, W, C) uint8 image")
     # a grey strip decodes to R = G = B (up to chroma bleed into its top rows, which the mean of
     # the channels, close to the luma JPEG coded exactly, absorbs)
     grey = frame.astype(np.float32)
