@@ -5,12 +5,18 @@ recipes are streamed as ``U`` packages after ``S``; input ``U`` packages are app
 controller at once, with or without ``S`` (``rtde_io`` never sends ``S``). Input fields are owned
 by one connection at a time: a second connection asking for a field in use is answered
 ``IN_USE``, as on a real controller (a second control interface fails the same way).
+
+Bad input: a setup the emulator cannot serve (an unknown name, a frequency that is no rate, no
+recipe id left) is answered with recipe id 0 and the types, ``NOT_FOUND``/``IN_USE`` naming the
+fields at fault; an input package with a non-finite double is logged and applied not at all; a
+package whose size is below its own header puts the stream out of step and ends the connection.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import struct
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -29,6 +35,10 @@ log = logging.getLogger(__name__)
 
 RTDE_PORT = 30004
 HEADER = struct.Struct(">HB")
+MAX_RECIPES = 255
+"""Recipe ids are one byte; 0 means refused."""
+MAX_EVERY = 1e6
+"""The slowest output stream, in controller ticks a package (a frequency near 0 Hz)."""
 
 REQUEST_PROTOCOL_VERSION = ord("V")
 GET_URCONTROL_VERSION = ord("v")
@@ -38,6 +48,11 @@ SETUP_OUTPUTS = ord("O")
 SETUP_INPUTS = ord("I")
 START = ord("S")
 PAUSE = ord("P")
+
+
+def _finite(value: Any) -> bool:
+    values = value if isinstance(value, tuple) else (value,)
+    return all(not isinstance(v, float) or math.isfinite(v) for v in values)
 
 
 class RtdeBackend(Protocol):
@@ -90,7 +105,10 @@ class RtdeServer(LoopbackServer):
             while True:
                 head = await reader.readexactly(HEADER.size)
                 size, kind = HEADER.unpack(head)
-                payload = await reader.readexactly(max(0, size - HEADER.size))
+                if size < HEADER.size:  # the stream is out of step: nothing after it can be read
+                    log.warning("RTDE package size %d is below its 3-byte header: hung up", size)
+                    return
+                payload = await reader.readexactly(size - HEADER.size)
                 self._handle(session, kind, payload)
                 await writer.drain()
         finally:
@@ -128,9 +146,16 @@ class RtdeServer(LoopbackServer):
             self._send(session, kind, b"\x01")
         elif kind == DATA_PACKAGE and payload:
             recipe = session.inputs.get(payload[0])
-            if recipe is not None:
-                names, types = recipe
-                self._backend.apply_inputs(unpack_lenient(payload[1:], names, types))
+            if recipe is None:
+                log.debug("RTDE data package for input recipe %d, not set up: ignored", payload[0])
+                return
+            names, types = recipe
+            values = unpack_lenient(payload[1:], names, types)
+            bad = [n for n, v in values.items() if not _finite(v)]
+            if bad:  # applied whole or not at all
+                log.warning("RTDE input package refused: %s not finite", ", ".join(bad))
+                return
+            self._backend.apply_inputs(values)
         elif kind == TEXT_MESSAGE:
             log.info("RTDE text message from client: %r", payload)
         else:
@@ -144,11 +169,16 @@ class RtdeServer(LoopbackServer):
         (frequency,) = struct.unpack_from(">d", payload) if len(payload) >= 8 else (0.0,)
         names = self._names(payload[8:])
         types = [OUTPUT_TYPES.get(n, "NOT_FOUND") for n in names]
-        if "NOT_FOUND" in types or not names:
+        # refused as a controller does (recipe id 0): an unknown name, no name, a frequency
+        # that is no rate, or no recipe id left (one byte on the wire)
+        bad_rate = not (math.isfinite(frequency) and frequency >= 0)
+        if "NOT_FOUND" in types or not names or bad_rate or session.next_output_id > MAX_RECIPES:
+            if bad_rate:
+                log.warning("RTDE output recipe refused: frequency %r Hz", frequency)
             self._send(session, SETUP_OUTPUTS, b"\x00" + ",".join(types).encode())
             return
         rate = self._backend.rate_hz
-        every = max(1, round(rate / frequency)) if frequency > 0 else 1
+        every = max(1, round(min(rate / frequency, MAX_EVERY))) if frequency > 0 else 1
         recipe_id = session.next_output_id
         session.next_output_id += 1
         session.outputs[recipe_id] = _OutputRecipe(names, types, recipe_format(types), every)
@@ -165,7 +195,8 @@ class RtdeServer(LoopbackServer):
                 types.append("IN_USE")
             else:
                 types.append(INPUT_TYPES[n])
-        if any(t in ("NOT_FOUND", "IN_USE") for t in types) or not names:
+        full = session.next_input_id > MAX_RECIPES
+        if any(t in ("NOT_FOUND", "IN_USE") for t in types) or not names or full:
             self._send(session, SETUP_INPUTS, b"\x00" + ",".join(types).encode())
             return
         for n in names:
