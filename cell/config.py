@@ -14,6 +14,8 @@ from typing import Any
 
 import yaml
 
+from cell.lighting import DEFAULT_LIGHTS, LightingError, LightSource, parse_lights
+
 DEVICES = ("plc", "screen", "camera", "robot")
 BACKENDS: dict[str, tuple[str, ...]] = {
     "plc": ("modbus", "none"),
@@ -63,6 +65,8 @@ class CellConfig:
     recipes: tuple[Path, ...] = ()
     # The cell's one data folder: results store, golden sets (``data_dir:``, ``--data DIR``).
     data_dir: Path = Path("runs/cell")
+    # The cell's light sources (``lights:``; cell.lighting): kind, pixels, mount.
+    lights: tuple[LightSource, ...] = DEFAULT_LIGHTS
 
     def with_data_dir(self, data_dir: str | Path | None) -> CellConfig:
         """The same cell with its data folder moved (``--data DIR``); None keeps it."""
@@ -98,7 +102,7 @@ def parse(data: Any, source: str = "<config>", base_dir: Path | None = None) -> 
     """Validate a config mapping (as loaded from YAML)."""
     if not isinstance(data, dict):
         raise _fail(source, "top level", "expected a mapping with 'cell' and 'devices'")
-    unknown = set(data) - {"cell", "devices", "recipes_dir", "recipes", "data_dir"}
+    unknown = set(data) - {"cell", "devices", "recipes_dir", "recipes", "data_dir", "lights"}
     if unknown:
         raise _fail(source, "top level", f"unknown keys {sorted(unknown, key=repr)}")
 
@@ -171,6 +175,7 @@ def parse(data: Any, source: str = "<config>", base_dir: Path | None = None) -> 
         recipes_dir=recipes,
         recipes=files,
         data_dir=data_dir,
+        lights=_lights(source, data.get("lights")),
     )
 
 
@@ -196,6 +201,13 @@ def _inside(source: str, where: str, value: Any) -> Path:
         if depth < 0:
             raise _fail(source, where, f"{value!r} leaves its folder; use an absolute path")
     return p
+
+
+def _lights(source: str, raw: Any) -> tuple[LightSource, ...]:
+    try:
+        return parse_lights(raw)
+    except LightingError as exc:
+        raise ConfigError(f"{source}: {exc}") from exc
 
 
 def _path(source: str, where: str, value: Any, base_dir: Path | None) -> Path:

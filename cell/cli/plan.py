@@ -83,6 +83,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-verify", action="store_true", help="skip the face-id render check")
     p.add_argument("--no-robot", action="store_true", help="ignore robot reachability")
     p.add_argument(
+        "--config",
+        default=None,
+        help="the cell whose light to plan with (its lights: section; default: the built-in "
+        "sim cell's tool-mounted projector)",
+    )
+    p.add_argument(
         "--phases",
         type=int,
         default=1,
@@ -114,7 +120,12 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f"cell plan: {exc}", file=sys.stderr)
         return 2
-    geometry = compose.planner_geometry()
+    try:
+        light, tool_extras = _cell_light(args.config)
+        geometry = compose.planner_geometry(light)
+    except ValueError as exc:  # a bad config or a light the planner cannot plan with
+        print(f"cell plan: {exc}", file=sys.stderr)
+        return 2
     rig = Rig(
         standoff_mm=geometry["standoff_mm"],
         px_per_mm=args.px_per_mm,
@@ -124,7 +135,9 @@ def run(args: argparse.Namespace) -> int:
     if args.no_robot:
         reach_fn, travel_fn = None, angular_proxy(pose_fn, rig.standoff_mm)
     else:
-        reach_fn, travel_fn = compose.planner_robot(args.step_deg, args.limit_deg, rig.standoff_mm)
+        reach_fn, travel_fn = compose.planner_robot(
+            args.step_deg, args.limit_deg, rig.standoff_mm, tool_extras
+        )
     settings = PlanSettings(
         chi=args.threshold,
         coverage=args.coverage,
@@ -256,6 +269,15 @@ def _verify(plan: Plan) -> dict[str, Any]:
     }
 
 
+def _cell_light(config_path: str | None) -> tuple[Any, tuple[Any, ...]]:
+    """The cell's one light and the boxes it adds to the tool (for the robot's reach map)."""
+    from cell import config as config_mod
+    from cell.compose.build import cell_lighting
+
+    light, layout = cell_lighting(config_mod.load(config_path))
+    return light, layout.tool_extras
+
+
 def _summary(
     plan: Plan, verify: dict[str, Any] | None, seconds: float, phases: int = 1
 ) -> dict[str, Any]:
@@ -372,7 +394,17 @@ def _yaml_text(recipe: dict[str, Any], plan: Plan) -> str:
         f"# Planned by `cell plan` for {plan.part.source} ({plan.success.label}).\n"
         "# Captures are in the order the robot takes them; docs/planning.md explains the method.\n"
     )
-    return head + yaml.safe_dump(recipe, sort_keys=False, default_flow_style=None, width=100)
+    return head + yaml.dump(
+        recipe, Dumper=_NoAliases, sort_keys=False, default_flow_style=None, width=100
+    )
+
+
+class _NoAliases(yaml.SafeDumper):
+    """Writes a value shared by two captures (the same ROI, say) out twice: a recipe is read by
+    people, and the recipe reader refuses YAML aliases."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
 
 
 def _markdown(plan: Plan, name: str, study: Path, verify: dict[str, Any] | None) -> str:

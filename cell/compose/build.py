@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 import logging
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +27,13 @@ from cell.cycle import Inspector
 from cell.geometry.layout import DEFAULT_LAYOUT, CellLayout
 from cell.hal import Camera, PatternScreen, Plc, Robot
 from cell.inspection import PatternsOnlyInspector
+from cell.lighting import (
+    DEFAULT_LIGHTS,
+    LightingError,
+    LightSource,
+    ToolMount,
+    runnable_light,
+)
 from cell.recipe import golden as golden_mod
 from cell.recipe.book import RecipeBook
 from cell.recipe.schema import Recipe, load_recipe
@@ -37,7 +44,6 @@ log = logging.getLogger(__name__)
 
 DEFAULT_SENSOR_PX = (2448, 2048)  # a 5 MP inspection camera (the planner's Rig)
 DEFAULT_FOCAL_PX = 4500.0  # 15 px/mm at the 300 mm standoff
-DEFAULT_SCREEN_WIDTH_PX = 1920
 
 
 @dataclass(frozen=True)
@@ -78,6 +84,7 @@ class Cell:
     store: ResultStore | None = None
     camera_identity: dict[str, Any] = field(default_factory=dict)
     projector_px_per_mm: float = 0.0
+    light: LightSource = DEFAULT_LIGHTS[0]
     _collision: Any = None
 
     # ------------------------------------------------------------------ what the cell can do
@@ -203,6 +210,43 @@ class Cell:
             await twin.stop()
 
 
+def cell_lighting(config: CellConfig) -> tuple[LightSource, CellLayout]:
+    """The cell's one light source (refused, with the reason, where the cell cannot run it yet)
+    and the layout whose tool carries its housing (cell.lighting)."""
+    try:
+        light = runnable_light(config.lights)
+    except LightingError as exc:
+        raise ConfigError(f"{config.source}: {exc}") from exc
+    extras = (light.tool_box(DEFAULT_LAYOUT.tcp_offset_m),) if light.on_tool else ()
+    return light, replace(DEFAULT_LAYOUT, tool_extras=extras)
+
+
+def describe_light(light: LightSource) -> str:
+    """The light as golden data depends on it (a set taught under another light is stale)."""
+    mount = light.mount
+    where = (
+        f"tool {list(mount.offset_mm)} aim {mount.aim_mm} tilt {mount.tilt_deg}"
+        if isinstance(mount, ToolMount)
+        else f"cell {list(mount.pose_base)}"
+    )
+    optics = f"throw {light.throw}" if light.throw is not None else f"pitch {light.pixel_pitch_mm}"
+    res = f"{light.resolution_px[0]}x{light.resolution_px[1]}"
+    return f"{light.kind} {light.name} {res} {optics} at {where}"
+
+
+def light_twin_args(name: str, light: LightSource, layout: CellLayout) -> tuple[str, ...]:
+    """What a spawned twin must know of the light: the screen twin is its firmware (its
+    resolution), the robot twin carries its housing (collisions)."""
+    if name == "screen":
+        return ("--width", str(light.resolution_px[0]), "--height", str(light.resolution_px[1]))
+    if name == "robot":
+        out: tuple[str, ...] = ()
+        for box_name, centre, size in layout.tool_extras:
+            out += ("--tool-box", box_name, *(f"{v:.6f}" for v in (*centre, *size)))
+        return out
+    return ()
+
+
 def load_book(config: CellConfig) -> RecipeBook:
     if config.recipes:
         return RecipeBook({(r := load_recipe(p)).id: r for p in config.recipes})
@@ -232,6 +276,7 @@ async def open_cell(
     clock = clock or MonotonicClock()
     if config.devices["plc"].backend == "none":
         raise ConfigError(f"{config.source}: devices.plc: a cell needs its PLC")
+    light, layout = cell_lighting(config)
     book = load_book(config)
     twins: dict[str, TwinProcess] = {}
     connected: list[Any] = []
@@ -240,7 +285,7 @@ async def open_cell(
         for name in ("plc", "screen", "robot", "camera"):
             dev = config.devices[name]
             if dev.twin.spawn and dev.backend not in ("none", "sim"):
-                extra = (twin_args or {}).get(name, ())
+                extra = (*light_twin_args(name, light, layout), *(twin_args or {}).get(name, ()))
                 args = devices.twin_command(name, config, twins, extra)
                 twins[name] = await TwinProcess.start(name, args)
         plc = devices.plc(config.devices["plc"], twins.get("plc"))
@@ -263,7 +308,8 @@ async def open_cell(
                 cam_dev,
                 model,
                 recipes[0] if recipes else None,
-                DEFAULT_LAYOUT,
+                layout,
+                light,
                 robot,
                 _control(twins, "screen"),
                 _control(twins, "plc"),
@@ -281,29 +327,23 @@ async def open_cell(
         if camera is not None:
             await camera.connect()
             connected.append(camera)
-        scr = config.devices["screen"].options
-        width_px = DEFAULT_SCREEN_WIDTH_PX
-        if "screen" in twins:
-            width_px = int(twins["screen"].info.get("resolution", [width_px])[0])
-        width_px = int(scr.get("width_px", width_px))
-        throw = float(config.devices["camera"].options.get("throw", scr.get("throw", 1.875)))
-        standoff = (
-            recipes[0].captures[0].standoff_mm if recipes else DEFAULT_LAYOUT.standoff_m * 1e3
-        )
+            identity["light"] = describe_light(light)  # the image depends on the light
+        standoff = recipes[0].captures[0].standoff_mm if recipes else layout.standoff_m * 1e3
         return Cell(
             config,
             CellStatus(),
             plc,
             book,
             clock,
-            DEFAULT_LAYOUT,
+            layout,
             model,
             screen=screen,
             camera=camera,
             robot=robot,
             twins=twins,
             camera_identity=identity,
-            projector_px_per_mm=width_px * throw / standoff,
+            projector_px_per_mm=light.px_per_mm_at(standoff),
+            light=light,
         )
     except BaseException:
         for device in connected:

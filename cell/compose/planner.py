@@ -11,7 +11,9 @@ from typing import Any
 COLLIDING_MOVE_S = 1000.0
 
 
-def planner_robot(step_deg: float, limit_deg: float, standoff_mm: float) -> tuple[Any, Any]:
+def planner_robot(
+    step_deg: float, limit_deg: float, standoff_mm: float, tool_extras: tuple[Any, ...] = ()
+) -> tuple[Any, Any]:
     """(reach_fn, travel_fn) from the robot twin's reachability map: viewpoints reachable without
     collision, and moveJ time between the joint configurations the map chose."""
     from dataclasses import replace
@@ -23,7 +25,8 @@ def planner_robot(step_deg: float, limit_deg: float, standoff_mm: float) -> tupl
     from sim.robot.motion import movej_time_s
     from sim.robot.reach import reach_map
 
-    layout = replace(DEFAULT_LAYOUT, standoff_m=standoff_mm / 1000.0)
+    # the tool carries what the cell's light adds to it (cell.lighting: its housing)
+    layout = replace(DEFAULT_LAYOUT, standoff_m=standoff_mm / 1000.0, tool_extras=tool_extras)
     q = {(p.yaw_deg, p.pitch_deg): p.q for p in reach_map(layout, step_deg, limit_deg)}
 
     def reach(views: Any, _standoff_mm: float) -> list[bool]:

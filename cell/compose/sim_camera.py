@@ -24,6 +24,7 @@ from cell.config import ConfigError, DeviceConfig
 from cell.geometry.frames import tcp_in_part_mm
 from cell.geometry.layout import CellLayout
 from cell.hal import Robot
+from cell.lighting import CellMount, LightSource
 from cell.protocols.jsonlines import request
 from cell.recipe.schema import Recipe
 
@@ -31,7 +32,7 @@ VIEW_CACHE = 4
 """Projector views kept by the pattern source: a recipe that alternates pattern phases
 (pattern_shift) shows two patterns a cycle; each is read and tabled once."""
 
-DEFAULT_THROW = 1.875  # projector throw ratio (image width per distance), the twin's default
+DEFAULT_THROW = 1.875  # projector throw ratio (distance / image width), the twin's default
 
 
 def display_key(state: dict[str, Any]) -> str:
@@ -96,6 +97,7 @@ def build(
     intrinsics: Any,
     recipe: Recipe | None,
     layout: CellLayout,
+    light: LightSource,
     robot: Robot | None,
     screen_control: str | None,
     plc_control: str | None,
@@ -124,6 +126,13 @@ def build(
         )
 
     o = dev.options
+    fixed = offset = None
+    if isinstance(light.mount, CellMount):  # fixed in the cell: its pose in the part frame
+        fixed = tcp_in_part_mm(
+            light.mount.pose_base, layout.part_centre_base_m, layout.part_yaw_rad
+        )
+    else:
+        offset = light.mount.camera_to_source()
     return SimCamera(
         golden,
         Intrinsics(
@@ -140,7 +149,9 @@ def build(
         engine=str(o.get("engine", "gl")),
         quality=str(o.get("quality", "draft")),
         ideal=bool(o.get("ideal", False)),
-        projector_throw=float(o.get("throw", DEFAULT_THROW)),
+        projector_throw=float(light.throw or DEFAULT_THROW),
+        projector_offset=offset,
+        projector_pose=fixed,
         placement_jitter_mm=float(o.get("jitter_mm", 0.05)),
         placement_jitter_deg=float(o.get("jitter_deg", 0.05)),
         fixture=None if plc_control is None else LineFixture(golden, plc_control),

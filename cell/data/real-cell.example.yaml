@@ -14,6 +14,14 @@ cell:
 recipes: [recipes/emblem-interlaced-xy.yaml]
 data_dir: /var/lib/inspection-cell   # results store and golden sets
 
+lights:                      # the pattern source the screen driver drives (cell.lighting)
+  - name: projector
+    kind: projector
+    resolution_px: [1920, 1080]
+    throw: 1.875             # distance / image width
+    body_mm: [60, 40, 80]    # its housing on the tool, for the robot's collision model
+    mount: {at: tool, offset_mm: [60, 0, 0], aim_mm: 300}   # camera frame, mm
+
 devices:
   plc:
     backend: modbus          # Modbus TCP server of the line PLC (docs/plc-register-map.md)
@@ -24,8 +32,6 @@ devices:
     backend: serial          # the pattern screen's serial port (docs/protocols/pattern-screen.md)
     url: /dev/ttyUSB0        # or socket://HOST:PORT, rfc2217://HOST:PORT
     timeout_s: 1.0
-    throw: 1.875             # the projector's throw ratio (image width per distance)
-    width_px: 1920
   robot:
     backend: ur-rtde         # a UR e-Series controller in remote control (RTDE 30004)
     host: 192.0.2.20

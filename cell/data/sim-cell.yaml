@@ -16,6 +16,17 @@ recipes: [recipes/emblem-interlaced-xy.yaml]
 # Results store and golden sets (override with --data DIR).
 data_dir: runs/sim-cell
 
+# The light: a projector riding on the tool 60 mm beside the camera, aimed at the 300 mm working
+# distance; the pattern screen's twin is its firmware, the robot's collision model carries its
+# housing, the planner plans with it (cell.lighting; docs/decisions/0007-lighting-in-the-config.md).
+lights:
+  - name: projector
+    kind: projector
+    resolution_px: [1920, 1080]
+    throw: 1.875             # distance / image width
+    body_mm: [60, 40, 80]    # the housing (collisions)
+    mount: {at: tool, offset_mm: [60, 0, 0], aim_mm: 300}
+
 devices:
   plc:
     backend: modbus
@@ -37,7 +48,6 @@ devices:
     width_px: 2448
     height_px: 2048
     focal_px: 4500     # 15 px/mm at the 300 mm standoff
-    throw: 1.875       # the projector's throw ratio
     engine: gl
     quality: draft
     seed: 1

@@ -44,6 +44,9 @@ class CellLayout:
     tcp_offset_m: float = 0.15  # flange to the camera's optical centre, along flange z
     # the camera's working distance: optical centre to the part's centre
     standoff_m: float = 0.30
+    # more boxes the tool carries (a light source's housing): (name, centre in the flange
+    # frame [m], full size [m]); the collision model adds them to the tool (cell.lighting)
+    tool_extras: tuple[tuple[str, tuple[float, float, float], tuple[float, float, float]], ...] = ()
 
     @property
     def tcp_offset(self) -> Pose:

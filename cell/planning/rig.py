@@ -12,13 +12,21 @@ from cell.recipe.schema import Recipe
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def planner_geometry() -> dict[str, Any]:
+def planner_geometry(light: Any = None) -> dict[str, Any]:
     """The cell's camera geometry for the planner, in mm: the standoff from the cell layout, the
-    projector's place on the tool from its mount."""
-    from cell.geometry.frames import DEFAULT_PROJECTOR_OFFSET
+    projector's place on the tool from its mount (``light``: a :class:`cell.lighting.LightSource`,
+    default the cell's default light). The planner's lighting rule follows a source that rides on
+    the tool; a source fixed in the cell is refused here with that reason."""
     from cell.geometry.layout import DEFAULT_LAYOUT
+    from cell.lighting import DEFAULT_LIGHTS, LightingError, ToolMount
 
-    offset = tuple(float(v) for v in DEFAULT_PROJECTOR_OFFSET[:3, 3])
+    source = light if light is not None else DEFAULT_LIGHTS[0]
+    if not isinstance(source.mount, ToolMount):
+        raise LightingError(
+            f"lights.{source.name}: the planner plans with a source on the tool (its study "
+            "geometry moves with the camera); a source fixed in the cell is not planned yet"
+        )
+    offset = tuple(float(v) for v in source.mount.camera_to_source()[:3, 3])
     return {"standoff_mm": DEFAULT_LAYOUT.standoff_m * 1000.0, "projector_offset_mm": offset}
 
 

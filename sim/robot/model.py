@@ -120,6 +120,11 @@ def mjcf(layout: CellLayout = DEFAULT_LAYOUT) -> str:
         ' diaginertia="0.005 0.005 0.003"/>',
         f'{indent}  <geom name="tool" type="box" size="{_v((tx / 2, ty / 2, tlen / 2))}"'
         f' pos="0 0 {tlen / 2:.6g}" mass="0" rgba="0.15 0.15 0.2 1"/>',
+        *(
+            f'{indent}  <geom name="{name}" type="box" size="{_v(tuple(v / 2 for v in size))}"'
+            f' pos="{_v(centre)}" mass="0" rgba="0.2 0.2 0.25 1"/>'
+            for name, centre, size in layout.tool_extras
+        ),
         f'{indent}  <site name="tcp" pos="0 0 {layout.tcp_offset_m:.6g}" size="0.005"/>',
         f"{indent}</body>",
     ]

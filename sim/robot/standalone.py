@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+from dataclasses import replace
 
 from cell.clock import AcceleratedClock
+from cell.geometry.layout import DEFAULT_LAYOUT, CellLayout
 from cell.protocols.loopback import serve_until_signal
 
 
@@ -31,6 +33,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--port", type=int, default=None, help="ignored: ur-rtde's ports are fixed, pick --host"
     )
+    parser.add_argument(
+        "--tool-box",
+        nargs=7,
+        action="append",
+        default=[],
+        metavar=("NAME", "X", "Y", "Z", "SX", "SY", "SZ"),
+        help="one more box the tool carries (a light's housing), centre and full size in the "
+        "flange frame [m]; repeatable (the cell's lights, cell.lighting)",
+    )
+
+
+def layout_of(args: argparse.Namespace) -> CellLayout:
+    """The cell layout with the tool's extra boxes from ``--tool-box``."""
+    extras = []
+    for name, *numbers in args.tool_box:
+        try:
+            x, y, z, sx, sy, sz = (float(v) for v in numbers)
+        except ValueError as exc:
+            raise SystemExit(f"robot twin: --tool-box {name}: expected 6 numbers ({exc})") from None
+        if min(sx, sy, sz) <= 0:
+            raise SystemExit(f"robot twin: --tool-box {name}: sizes must be > 0")
+        extras.append((name, (x, y, z), (sx, sy, sz)))
+    return replace(DEFAULT_LAYOUT, tool_extras=tuple(extras))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,6 +67,7 @@ async def _serve(args: argparse.Namespace) -> int:
 
     twin = RobotTwin(
         args.host,
+        layout=layout_of(args),
         clock=AcceleratedClock(args.speed),
         rate_hz=args.rate,
         speed=args.speed,
