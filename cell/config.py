@@ -165,7 +165,7 @@ def parse(data: Any, source: str = "<config>", base_dir: Path | None = None) -> 
         raise _fail(source, "recipes", "expected a list of recipe file paths")
     files = tuple(_path(source, f"recipes[{i}]", f, base_dir) for i, f in enumerate(files_raw))
     for i, f in enumerate(files):
-        if not f.is_file():
+        if not _exists(source, f"recipes[{i}]", f, file=True):
             raise _fail(source, f"recipes[{i}]", f"no recipe file {f}")
     data_dir = _inside(source, "data_dir", data.get("data_dir", f"runs/{cell.name}"))
     return CellConfig(
@@ -221,9 +221,18 @@ def _path(source: str, where: str, value: Any, base_dir: Path | None) -> Path:
     if p.is_absolute():
         return p
     for base in (base_dir, Path.cwd(), REPOSITORY):
-        if base is not None and (base / p).exists():
+        if base is not None and _exists(source, where, base / p):
             return base / p
     return p
+
+
+def _exists(source: str, where: str, path: Path, *, file: bool = False) -> bool:
+    """``path.exists()`` (or ``is_file()``), with what the OS refuses to look up (a name too
+    long, say) as a ConfigError naming the field."""
+    try:
+        return path.is_file() if file else path.exists()
+    except OSError as exc:
+        raise _fail(source, where, f"cannot look up {str(path)[:80]!r}: {exc.strerror}") from None
 
 
 BUILT_IN = ("sim-cell", "backbone-cell", "real-cell.example")

@@ -85,8 +85,8 @@ def _parent(doc: Any, path: Path_) -> Any:
 
 @st.composite
 def mutated(draw: st.DrawFn, base: Any) -> tuple[Any, Path_, str]:
-    """``base`` with one field replaced, removed, or given an unknown sibling: (document, path
-    of the field, what was done)."""
+    """``base`` with one field replaced, removed, or given a sibling: (document, path of the
+    field replaced, removed or added, what was done)."""
     doc = copy.deepcopy(base)
     paths = leaf_paths(doc)
     path = draw(st.sampled_from(paths))
@@ -96,12 +96,13 @@ def mutated(draw: st.DrawFn, base: Any) -> tuple[Any, Path_, str]:
         parent[path[-1]] = draw(NASTY)
     elif op == "delete":
         del parent[path[-1]]
-    elif isinstance(parent, dict):
-        parent[draw(st.text(min_size=1, max_size=10).filter(lambda k: k not in parent))] = draw(
-            NASTY
-        )
+    elif isinstance(parent, dict):  # the path returned is the new entry's
+        key = draw(st.text(min_size=1, max_size=10).filter(lambda k: k not in parent))
+        parent[key] = draw(NASTY)
+        path = (*path[:-1], key)
     else:
         parent.append(draw(NASTY))
+        path = (*path[:-1], len(parent) - 1)
     return doc, path, op
 
 

@@ -121,6 +121,8 @@ def test_relative_config_paths_stay_in_their_folder(key: str, path: str) -> None
         ({"devices": {}, "data_dir": "../../elsewhere"}, "data_dir"),
         ({"devices": {}, "recipes_dir": ["recipes"]}, "recipes_dir"),
         ({"devices": {}, "recipes": ["../../etc/passwd"]}, "recipes[0]"),
+        ({"devices": {}, "recipes": ["a" * 300]}, "recipes[0]"),  # was OSError ENAMETOOLONG
+        ({"devices": {}, "recipes_dir": "a" * 300}, "recipes_dir"),
     ],
 )
 def test_found_configs_that_crashed_or_passed_are_refused(data: Any, where: str) -> None:
