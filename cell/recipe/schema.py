@@ -7,6 +7,7 @@ before anything moves. Values are then held in frozen dataclasses.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -132,7 +133,7 @@ class _Checker:
             return default
         v = node.value
         ok = isinstance(v, int | float) and not isinstance(v, bool)
-        if ok and integer and int(v) != v:
+        if ok and integer and (not math.isfinite(v) or int(v) != v):  # int(nan) raises
             ok = False
         if not ok or not (lo <= v <= hi):
             kind = "an integer" if integer else "a number"

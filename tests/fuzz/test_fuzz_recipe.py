@@ -195,6 +195,16 @@ def test_found_a_missing_roi_field_is_reported_not_a_type_error() -> None:
         parse_text(text)
 
 
+@pytest.mark.parametrize("value", [".nan", ".inf", "-.inf"])
+@pytest.mark.parametrize("field", ["id", "version"])
+def test_found_a_non_finite_integer_is_reported_not_a_value_error(field: str, value: str) -> None:
+    text = TEXTS["plate.yaml"].replace(f"\n{field}: 1\n", f"\n{field}: {value}\n")
+    assert f"{field}: {value}" in text
+    # int(nan) was a ValueError, int(inf) an OverflowError, out of the schema check
+    with pytest.raises(SchemaError, match=rf"recipe\.{field}: expected an integer"):
+        parse_text(text)
+
+
 @pytest.mark.parametrize(
     ("text", "what"),
     [
