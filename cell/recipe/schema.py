@@ -18,6 +18,7 @@ from cell.recipe.yamlnodes import Node, SchemaError, load
 SCHEMA = "cell-recipe/1"
 MATERIALS = ("metal", "dielectric")
 PIXEL_FORMATS = ("rgb8", "rgb12", "mono8", "mono12")
+MAX_NAME_BYTES = 200
 
 
 @dataclass(frozen=True)
@@ -229,6 +230,8 @@ def _check_path(
     where = f"{path}.{key}"
     if "\x00" in value:
         c.fail(node, where, "a path cannot hold a NUL character")
+    elif any(len(part.encode("utf-8", "surrogatepass")) > 255 for part in value.split("/")):
+        c.fail(node, where, "a name in the path is longer than 255 bytes")
     elif PurePosixPath(value).is_absolute():
         folder = recipe.parent.resolve() if recipe is not None else None
         if path != "golden" or folder is None or not Path(value).resolve().is_relative_to(folder):
@@ -242,6 +245,8 @@ def _check_name(c: _Checker, m: dict[str, Node], name: str) -> None:
     odd = any(ch in "/\\" or ord(ch) < 0x20 or ord(ch) == 0x7F for ch in name)
     if name and (odd or name.strip() in ("", ".", "..")):
         c.fail(m.get("name"), "recipe.name", f"{name!r} is not one file name (no /, \\, control)")
+    elif len(name.encode("utf-8", "surrogatepass")) > MAX_NAME_BYTES:  # + "-vVERSION" <= 255
+        c.fail(m.get("name"), "recipe.name", f"longer than {MAX_NAME_BYTES} bytes")
 
 
 def parse(root: Node, source: str, path: Path | None = None) -> Recipe:

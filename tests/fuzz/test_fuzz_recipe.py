@@ -171,7 +171,10 @@ def test_paths_inside_the_recipe_folder_are_kept(path: str) -> None:
     assert recipe.golden.path == path and recipe.part.mesh == path
 
 
-@given(st.text(max_size=12) | st.sampled_from(["..", ".", "a/b", "a\\b", " ", "x\ty", "../x"]))
+@given(
+    st.text(max_size=12)
+    | st.sampled_from(["..", ".", "a/b", "a\\b", " ", "x\ty", "../x", "n" * 201, "é" * 101])
+)
 def test_a_recipe_name_is_one_file_name(name: str) -> None:
     doc = {**BASES["plate.yaml"], "name": name}
     try:
@@ -235,6 +238,13 @@ def test_found_golden_data_cannot_be_written_outside_the_recipe_folder() -> None
             parse_text(text)
     text = TEXTS["plate.yaml"].replace("mesh: builtin:plate-12mm", "mesh: /etc/passwd")
     with pytest.raises(SchemaError, match=r"part\.mesh: '/etc/passwd' is absolute"):
+        parse_text(text)
+    text = TEXTS["plate.yaml"].replace("mesh: builtin:plate-12mm", "mesh: " + "a" * 256)
+    # the planner's lookup of such a mesh was an OSError (file name too long)
+    with pytest.raises(SchemaError, match=r"part\.mesh: a name in the path is longer than 255"):
+        parse_text(text)
+    text = TEXTS["plate.yaml"].replace("name: plate-12mm", "name: " + "n" * 201)
+    with pytest.raises(SchemaError, match=r"recipe\.name: longer than 200 bytes"):
         parse_text(text)
     text = TEXTS["plate.yaml"].replace("name: plate-12mm", "name: ../../x")
     with pytest.raises(SchemaError, match=r"recipe\.name: '\.\./\.\./x' is not one file name"):
