@@ -47,7 +47,7 @@ hil: setup
 	$(BIN)/pytest hil_tests
 
 # Property-based fuzzing of every parser, >= 10,000 generated inputs a property (tests/fuzz,
-# docs/reliability.md); `make test` runs the same properties on a derandomized few hundred.
+# docs/reliability.md); `make test` runs the same properties on 100 derandomized examples each.
 # FUZZ_ARGS adds pytest options (e.g. --hypothesis-show-statistics).
 FUZZ_ARGS ?=
 fuzz: setup

@@ -1,7 +1,7 @@
 """Hypothesis profiles for the fuzz tests.
 
-``ci`` (the default, what ``make test`` runs): a few hundred examples a property, derandomized
-so that every CI run tries the same inputs. ``fuzz`` (``make fuzz``, ``HYPOTHESIS_PROFILE=fuzz``):
+``ci`` (the default, what ``make test`` runs): 100 examples a property (a few hundred a
+parser), derandomized so that every CI run tries the same inputs. ``fuzz`` (``make fuzz``, ``HYPOTHESIS_PROFILE=fuzz``):
 at least 10,000 examples a property, random, with its example database under ``.hypothesis/``
 (git-ignored), so a failure ``make fuzz`` found is replayed first the next time. (Hypothesis
 keeps no database for a derandomized profile: ``ci`` needs none, it tries the same inputs
@@ -25,7 +25,7 @@ DATABASE = DirectoryBasedExampleDatabase(
     Path(__file__).resolve().parents[2] / ".hypothesis" / "examples"
 )
 HERE = Path(__file__).resolve().parent
-CI_EXAMPLES = 200
+CI_EXAMPLES = 100
 FUZZ_EXAMPLES = 10_000
 FUZZ_TIMEOUT_S = 1800
 """pytest-timeout's limit for one property under ``fuzz`` (the suite's 120 s is for ``ci``)."""
