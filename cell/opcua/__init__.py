@@ -7,6 +7,8 @@ Its own package: it talks to the cell only through
 nothing.
 
 - :mod:`cell.opcua.server`: the asyncua server, the address space and its publishing.
+- :mod:`cell.opcua.packml_model`: the PackML names, commands and transitions it serves.
+- :mod:`cell.opcua.conditions`: the store's alarms as OPC UA conditions and their events.
 - :mod:`cell.opcua.auth`: who may call methods (the HMI's user store and roles).
 - :mod:`cell.opcua.certs`: the self-signed certificate of the secure endpoint.
 - :mod:`cell.opcua.bench`: how fast a state change reaches a subscribed client.

@@ -18,7 +18,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, cast
@@ -31,66 +30,27 @@ from cell.hmi.alarms import priority_of
 from cell.hmi.view import production
 from cell.opcua import auth
 from cell.opcua.certs import ClientTrust, ensure_certificate
-from cell.packml import Command, PackML, State
+from cell.opcua.conditions import SEVERITY, Condition, condition_event, follow_alarms
+from cell.opcua.packml_model import (
+    COMMANDS,
+    UNIT_MODE_PRODUCTION,
+    commands_in,
+    state_name,
+    transitions_from,
+)
+from cell.packml import Command, State
 from cell.status import AlarmCode, PartResult, StatusSnapshot
 
 log = logging.getLogger(__name__)
 
 NAMESPACE = "urn:inspection-cell:packml"
 PATH = "/inspection-cell/"
-UNIT_MODE_PRODUCTION = 1  # PackML unit mode 1 = Production (the only mode the cell has)
-
-COMMANDS: dict[str, Command] = {
-    c.name.capitalize(): c
-    for c in (
-        Command.RESET,
-        Command.START,
-        Command.STOP,
-        Command.HOLD,
-        Command.UNHOLD,
-        Command.SUSPEND,
-        Command.UNSUSPEND,
-        Command.ABORT,
-        Command.CLEAR,
-    )
-}
-_SEVERITY = {1: 900, 2: 700, 3: 500}  # the HMI's priorities (urgent, high, medium)
 
 V = ua.VariantType
 
 
 def _bad(code: int) -> ua.StatusCode:
     return ua.StatusCode(ua.UInt32(code))
-
-
-def state_name(state: State) -> str:
-    return state.name.capitalize()
-
-
-def transitions_from(state: State) -> list[str]:
-    """``"Start: Idle -> Starting"`` for every command the state accepts."""
-    out = []
-    for name, command in COMMANDS.items():
-        machine = PackML(initial=state)
-        if machine.accepts(command):
-            target = machine.command(command)
-            out.append(f"{name}: {state_name(state)} -> {state_name(target)}")
-    return out
-
-
-def commands_in(state: State) -> list[str]:
-    machine = PackML(initial=state)
-    return [name for name, c in COMMANDS.items() if machine.accepts(c)]
-
-
-@dataclass
-class _Condition:
-    code: AlarmCode
-    node: Node
-    events: EventGenerator
-    active: bool = False
-    acked: bool = False
-    event_ids: set[bytes] = field(default_factory=set)
 
 
 class OpcUaServer:
@@ -124,8 +84,8 @@ class OpcUaServer:
         self._server = Server(user_manager=auth.CellUserManager(authenticator, audit))  # type: ignore[arg-type]
         self._vars: dict[str, tuple[Node, V]] = {}
         self._published: dict[str, Any] = {}
-        self._conditions: dict[AlarmCode, _Condition] = {}
-        self._by_node: dict[ua.NodeId, _Condition] = {}
+        self._conditions: dict[AlarmCode, Condition] = {}
+        self._by_node: dict[ua.NodeId, Condition] = {}
         self._latest: StatusSnapshot | None = None
         self._wake = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
@@ -326,10 +286,10 @@ class OpcUaServer:
             ev.SourceNode = packml.nodeid
             ev.SourceName = "PackML"
             ev.ConditionName = code.name
-            ev.Severity = _SEVERITY[priority_of(code)]
+            ev.Severity = SEVERITY[priority_of(code)]
             ev.EnabledState = ua.LocalizedText("Enabled")
             setattr(ev, "EnabledState/Id", True)
-            cond = _Condition(code, node, gen, acked=True)
+            cond = Condition(code, node, gen, acked=True)
             self._conditions[code] = cond
             self._by_node[node.nodeid] = cond
         s.link_method(s.get_node(ua.ObjectIds.AcknowledgeableConditionType_Acknowledge), self._ack)
@@ -425,7 +385,7 @@ class OpcUaServer:
         await start.trigger(subscription_id=sid)
         for cond in self._conditions.values():
             if cond.active:
-                await self._condition_event(cond, cond.events.event.Message.Text or "", sid)
+                await condition_event(cond, cond.events.event.Message.Text or "", sid)
         await end.trigger(subscription_id=sid)
         return []
 
@@ -498,7 +458,7 @@ class OpcUaServer:
             await self._part_event(result)
         self._results_seen = len(history)
         await self._links(snap.links)
-        await self._alarms(snap)
+        await follow_alarms(self._conditions, snap, self._set)
 
     async def _links(self, links: dict[str, bool]) -> None:
         """``Status/Links/<device>``: a Boolean per device the status store has a link report
@@ -523,37 +483,3 @@ class OpcUaServer:
         ev.CycleTime = float(result.cycle_s)
         ev.Severity = 100 if result.verdict.value == "OK" else 300
         await gen.trigger(message=f"part {result.serial}: {result.verdict.value} ({result.reason})")
-
-    async def _alarms(self, snap: StatusSnapshot) -> None:
-        active = {a.code: a for a in snap.alarms}
-        for code, cond in self._conditions.items():
-            alarm = active.get(code)
-            is_active = alarm is not None
-            acked = True if alarm is None else alarm.acknowledged
-            if is_active == cond.active and acked == cond.acked:
-                continue
-            if is_active and not cond.active:
-                cond.event_ids.clear()
-                cond.events.event.Comment = ua.LocalizedText("")
-                cond.events.event.ClientUserId = ""
-            cond.active, cond.acked = is_active, acked
-            path = f"PackML.Alarms.{code.name}"
-            await self._set(f"{path}.Active", is_active)
-            await self._set(f"{path}.Acked", acked)
-            if alarm is not None:
-                await self._set(f"{path}.Text", alarm.text)
-            await self._condition_event(cond, alarm.text if alarm else f"{code.name} cleared")
-            if not is_active:
-                cond.event_ids.clear()
-
-    async def _condition_event(
-        self, cond: _Condition, text: str, subscription_id: int | None = None
-    ) -> None:
-        ev = cond.events.event
-        ev.Retain = cond.active
-        ev.ActiveState = ua.LocalizedText("Active" if cond.active else "Inactive")
-        setattr(ev, "ActiveState/Id", cond.active)
-        ev.AckedState = ua.LocalizedText("Acknowledged" if cond.acked else "Unacknowledged")
-        setattr(ev, "AckedState/Id", cond.acked)
-        await cond.events.trigger(message=text, subscription_id=subscription_id)
-        cond.event_ids.add(ev.EventId.Value)
