@@ -72,9 +72,6 @@ class CellConfig:
         """The same cell with its data folder moved (``--data DIR``); None keeps it."""
         return self if data_dir is None else replace(self, data_dir=Path(data_dir))
 
-    def device(self, name: str) -> DeviceConfig:
-        return self.devices[name]
-
     def is_simulated(self, name: str) -> bool:
         """Whether a device is served by a twin (spawned, or the in-process camera twin)."""
         dev = self.devices[name]

@@ -86,6 +86,9 @@ class Cell:
     projector_px_per_mm: float = 0.0
     light: LightSource = DEFAULT_LIGHTS[0]
     _collision: Any = None
+    _locate: Any = (
+        None  # the locator on the part's mesh (built once: teach and inspection share it)
+    )
 
     # ------------------------------------------------------------------ what the cell can do
 
@@ -123,15 +126,14 @@ class Cell:
 
         assert self.inspects, "the recipe engine needs a screen, a camera and a robot"
         recipes = [r for r in (self.book.get(i) for i in self.book.ids()) if r is not None]
-        locate = None
-        if len(recipes) == 1:  # blobs are placed on the one part's mesh
+        if self._locate is None and len(recipes) == 1:  # blobs go on the one part's mesh
             from cell.planning.parts import load_mesh
             from cell.planning.rig import mesh_path
 
             mesh = load_mesh(mesh_path(recipes[0]))
-            locate = locator(recipes[0], mesh, self.camera_model, self.layout)
+            self._locate = locator(recipes[0], mesh, self.camera_model, self.layout)
         assert self.robot is not None and self.screen is not None and self.camera is not None
-        return RecipeEngine(self.robot, self.screen, self.camera, self.clock, locate=locate)
+        return RecipeEngine(self.robot, self.screen, self.camera, self.clock, locate=self._locate)
 
     def plan_functions(self) -> dict[str, Any]:
         """pose_for, joints_for, retract and path for compile_plan and the dry run."""
