@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import threading
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -30,6 +30,8 @@ Source = Literal["pattern", "image", "blank"]
 class _Faults:
     garble: int = 0  # answers still to corrupt
     muted: bool = False
+    drop: int = 0  # answers still to lose (the command runs, its answer never leaves)
+    wrong: int = 0  # PATTERN commands still to show at the other phase (half a cell off)
 
 
 class ScreenFirmware:
@@ -113,7 +115,14 @@ class ScreenFirmware:
     def faults(self) -> dict[str, object]:
         with self._lock:
             booting = self.clock.now_s() < self._boot_until_s
-            return {"garble": self._faults.garble, "mute": self._faults.muted, "booting": booting}
+            f = self._faults
+            return {
+                "garble": f.garble,
+                "mute": f.muted,
+                "drop": f.drop,
+                "wrong_pattern": f.wrong,
+                "booting": booting,
+            }
 
     # ---------------------------------------------------------------------------------- faults
 
@@ -123,6 +132,22 @@ class ScreenFirmware:
             raise ValueError(f"garble count must be >= 0, got {count}")
         with self._lock:
             self._faults.garble = count
+
+    def drop_answers(self, count: int = 1) -> None:
+        """Lose the next ``count`` answers: each command still runs, its answer line is never
+        sent (a line lost on the wire)."""
+        if count < 0:
+            raise ValueError(f"drop count must be >= 0, got {count}")
+        with self._lock:
+            self._faults.drop = count
+
+    def wrong_pattern(self, count: int = 1) -> None:
+        """The next ``count`` PATTERN commands show the asked pattern at the other phase (shifted
+        by half a cell in x and y) and answer OK; ``DISPLAY?`` reports what is shown."""
+        if count < 0:
+            raise ValueError(f"wrong_pattern count must be >= 0, got {count}")
+        with self._lock:
+            self._faults.wrong = count
 
     def mute(self, muted: bool = True) -> None:
         """Stop answering, like a hung firmware: input is discarded until unmuted."""
@@ -152,6 +177,9 @@ class ScreenFirmware:
         return not self._faults.muted and self.clock.now_s() >= self._boot_until_s
 
     def _emit(self, line: bytes) -> bytes:
+        if line and self._faults.drop > 0:
+            self._faults.drop -= 1
+            return b""
         if self._faults.garble > 0:
             self._faults.garble -= 1
             return bytes(b | 0x80 for b in line[:-1]) + P.TERMINATOR
@@ -203,6 +231,11 @@ class ScreenFirmware:
             return P.ok_line()
         if cmd is C.PATTERN:
             spec = P.parse_pattern(req, max(self.width_px, self.height_px))
+            if self._faults.wrong > 0:
+                self._faults.wrong -= 1
+                half = max(1, spec.cell_px // 2)
+                sx, sy = ((v + half) % spec.cell_px for v in spec.shift_px)
+                spec = replace(spec, shift_px=(sx, sy))
             # cell.patterns needs two levels to build a sequence; the reference is uniform white
             # whatever the sequence, so one level renders as two.
             levels = max(spec.levels, 2)

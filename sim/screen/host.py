@@ -32,7 +32,7 @@ log = logging.getLogger(__name__)
 
 PTY_OUT_LIMIT = 1 << 16
 """Answer bytes held for a pty nobody reads; beyond this they are dropped, as a UART overruns."""
-FAULTS = ("garble", "drop_link", "mute", "slow", "reboot")
+FAULTS = ("garble", "drop_link", "mute", "slow", "reboot", "drop_answers", "wrong_pattern")
 
 
 class ScreenHost:
@@ -163,6 +163,10 @@ class ScreenHost:
             await asyncio.to_thread(fw.reboot, float(args.get("boot_s", 0.0)))
         elif name == "drop_link":
             return {"dropped": await self.drop_link()}
+        elif name == "drop_answers":
+            await asyncio.to_thread(fw.drop_answers, int(args.get("count", 1)))
+        elif name == "wrong_pattern":
+            await asyncio.to_thread(fw.wrong_pattern, int(args.get("count", 1)))
         else:
             raise ValueError(f"unknown fault {name!r}; known: {', '.join(FAULTS)}")
         return {}
