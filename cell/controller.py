@@ -16,7 +16,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Iterable
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -25,7 +25,7 @@ from cell.config import CellSettings
 from cell.cycle import Inspector, Outcome, PartInfo
 from cell.hal import DeviceError, Plc, PlcInputs, PlcOutputs, PlcResult, RobotSafety
 from cell.packml import Command, InvalidCommand, PackML, State
-from cell.status import AlarmCode, CellStatus, PartResult, Verdict
+from cell.status import Alarm, AlarmCode, CellStatus, Interlocks, PartResult, RecipeRef, Verdict
 
 log = logging.getLogger(__name__)
 
@@ -67,8 +67,13 @@ class CellController:
         settings: CellSettings | None = None,
         auto_start: bool = False,
         robot_safety: Callable[[], Awaitable[RobotSafety]] | None = None,
+        recipe_info: Callable[[int], tuple[str, int] | None] | None = None,
     ) -> None:
         self._plc = plc
+        # The recipe book's name and version for the id the PLC asks for (the status store
+        # shows them); None: the cell has no book (the ids alone are shown).
+        self._recipe_info = recipe_info
+        self._recipe_shown = 0
         # The robot's safety state, asked only when a protective stop's alarm needs it (a
         # clear or reset checks the stop is gone; nothing resets it by itself).
         self._robot_safety = robot_safety
@@ -102,6 +107,16 @@ class CellController:
         """Queue a PackML command (CLI, HMI); it is applied at the next scan."""
         self._pending.append((command, why))
 
+    def acknowledge(self, codes: Iterable[AlarmCode] | None, by: str) -> list[Alarm]:
+        """An operator ``by`` acknowledges these alarms (all if None), from whichever face (HMI,
+        OPC UA, ``cell ctl``): every open occurrence of each code, active or cleared, is marked
+        at once in the status store and its journal; returns those acknowledged now. An
+        acknowledgement changes no condition and no state: a latched alarm stays until reset."""
+        done = self.status.acknowledge(codes, by)
+        for alarm in done:
+            log.info("alarm %s acknowledged by %s", alarm.code.name, alarm.acknowledged_by)
+        return done
+
     def shutdown(self) -> None:
         self._stop.set()
 
@@ -120,6 +135,7 @@ class CellController:
     async def scan(self) -> None:
         inputs = await self._read_plc()
         self._inputs = inputs
+        self._show_inputs(inputs)
         if inputs is not None:
             self._watch_plc_heartbeat(inputs)
             self._interlocks(inputs)
@@ -140,6 +156,19 @@ class CellController:
             return None
         self.status.set_link("plc", True)
         return inputs
+
+    def _show_inputs(self, inputs: PlcInputs | None) -> None:
+        """The interlock inputs (not available without a reading) and the recipe the PLC asks
+        for, in the status store; the recipe of the last part stays shown between parts."""
+        if inputs is None:
+            self.status.set_interlocks(Interlocks())
+            return
+        self.status.set_interlocks(Interlocks(inputs.estop_ok, inputs.door_closed))
+        if inputs.recipe_id and inputs.recipe_id != self._recipe_shown:
+            self._recipe_shown = inputs.recipe_id
+            info = None if self._recipe_info is None else self._recipe_info(inputs.recipe_id)
+            name, version = info if info is not None else (None, None)
+            self.status.set_recipe(RecipeRef(inputs.recipe_id, name, version))
 
     def _plc_lost(self, why: str) -> None:
         self.status.set_link("plc", False)

@@ -41,7 +41,10 @@ def operator_server(
         ):
             # checked whole before any alarm is marked: a bad list acknowledges none
             raise ValueError(f"codes must be a list of alarm codes {sorted(known)}, got {codes!r}")
-        controller.status.acknowledge(None if codes is None else [AlarmCode(c) for c in codes])
+        controller.acknowledge(
+            None if codes is None else [AlarmCode(c) for c in codes],
+            str(args.get("by", "operator port"))[:64],
+        )
         return {"alarms": [a.to_dict() for a in controller.status.snapshot().alarms]}
 
     return ControlServer(

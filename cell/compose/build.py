@@ -37,6 +37,7 @@ from cell.lighting import (
 from cell.recipe import golden as golden_mod
 from cell.recipe.book import RecipeBook
 from cell.recipe.schema import Recipe, load_recipe
+from cell.results.alarm_journal import AlarmJournal
 from cell.results.store import ResultStore
 from cell.status import CellStatus
 
@@ -86,6 +87,7 @@ class Cell:
     projector_px_per_mm: float = 0.0
     light: LightSource = DEFAULT_LIGHTS[0]
     _collision: Any = None
+    _journal: AlarmJournal | None = None  # DATA/alarms.sqlite, opened by the first controller
     _locate: Any = (
         None  # the locator on the part's mesh (built once: teach and inspection share it)
     )
@@ -177,7 +179,9 @@ class Cell:
         from dataclasses import replace
 
         self.inspector = inspector
-        self.status = CellStatus()
+        if self._journal is None:
+            self._journal = AlarmJournal.in_data_dir(self.data_dir)
+        self.status = CellStatus(journal=self._journal)
         self.controller = CellController(
             self.plc,
             inspector,
@@ -186,6 +190,7 @@ class Cell:
             replace(self.config.cell, **settings),
             auto_start=auto_start,
             robot_safety=None if self.robot is None else self.robot.safety,
+            recipe_info=self.recipe_info,
         )
         # the devices this cell connected are up; an inspection reports what it finds later
         self.controller.note_links(
@@ -200,7 +205,15 @@ class Cell:
             }
         )
 
+    def recipe_info(self, recipe_id: int) -> tuple[str, int] | None:
+        """The book's name and version of a recipe id (the status store shows them)."""
+        recipe = self.book.get(recipe_id)
+        return None if recipe is None else (recipe.name, recipe.version)
+
     async def close(self) -> None:
+        if self._journal is not None:
+            with contextlib.suppress(Exception):
+                self._journal.close()
         for device in (self.robot, self.camera, self.screen, self.plc):
             if device is not None:
                 with contextlib.suppress(Exception):

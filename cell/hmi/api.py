@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 from aiohttp import web
 
+from cell.hmi.alarms import history
 from cell.hmi.server import PUBLIC, SESSION_KEY, needs, refuse
 from cell.hmi.sessions import COOKIE
 from cell.hmi.users import RIGHTS, Right, UserError
@@ -135,28 +136,49 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
 
     @needs(Right.ACKNOWLEDGE)
     async def acknowledge(request: web.Request) -> web.StreamResponse:
+        """``{"code": N}`` or ``{"codes": [N, ...]}``: every open occurrence of each, through
+        the controller (as OPC UA and ``cell ctl`` do); a code with none open is a 404 and a
+        list with one acknowledges nothing."""
         body = await hmi.json_body(request)
         if isinstance(body, web.Response):
             return body
-        code = body.get("code")
-        if isinstance(code, bool) or not isinstance(code, int) or not hmi.journal.is_open(code):
-            return refuse(404, f"no alarm {code!r} to acknowledge")
+        raw = body["codes"] if "codes" in body else [body.get("code")]
+        open_codes = {int(a.code) for a in hmi.status.open_alarms()}
+        if not isinstance(raw, list) or not raw or len(raw) > len(AlarmCode):
+            return refuse(400, "send code: N or codes: [N, ...]")
+        bad = [
+            c for c in raw if isinstance(c, bool) or not isinstance(c, int) or c not in open_codes
+        ]
+        if bad:
+            return refuse(404, f"no open alarm {bad[0]!r} to acknowledge")
         s = request[SESSION_KEY]
-        entry = hmi.journal.acknowledged(code, s.user)
-        assert entry is not None
-        alarm = AlarmCode(code)
-        if hmi.status.has_alarm(alarm):
-            hmi.status.acknowledge([alarm])
-        audit(request, "acknowledge", alarm=alarm.name, code=code, alarm_state=entry.state)
+        done = hmi.controller.acknowledge([AlarmCode(c) for c in raw], s.user)
+        for a in done:
+            audit(request, "acknowledge", alarm=a.code.name, code=int(a.code), alarm_state=a.state)
         hmi.hub.poke()
-        return web.json_response({"ok": True, "alarm": entry.to_dict()})
+        acked = [a.to_dict() for a in done]
+        return web.json_response(
+            {"ok": True, "alarm": acked[0] if acked else None, "alarms": acked}, dumps=_dumps
+        )
 
     @needs(Right.VIEW)
     async def alarm_history(request: web.Request) -> web.StreamResponse:
+        """The journal, newest first: ``search`` (name, text, who acknowledged), ``state``,
+        ``since``/``until`` (seconds since the epoch), ``last`` (at most 1000)."""
         q = request.query
         last = _int(q.get("last"), "last") or 200
-        hits = hmi.journal.search(q.get("search", "")[:100], min(last, 1000))
-        return web.json_response({"ok": True, "alarms": [e.to_dict() for e in hits]})
+        try:
+            hits = history(
+                hmi.status,
+                q.get("search", "")[:100],
+                q.get("state") or None,
+                _float(q.get("since"), "since"),
+                _float(q.get("until"), "until"),
+                min(last, 1000),
+            )
+        except ValueError as exc:
+            return refuse(400, str(exc))
+        return web.json_response({"ok": True, "alarms": hits}, dumps=_dumps)
 
     @needs(Right.UNLOCK)
     async def robot_unlock(request: web.Request) -> web.StreamResponse:

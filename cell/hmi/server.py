@@ -15,7 +15,6 @@ from typing import Any
 from aiohttp import web
 
 from cell.controller import CellController
-from cell.hmi.alarms import AlarmJournal
 from cell.hmi.audit import AuditLog
 from cell.hmi.live import LiveHub
 from cell.hmi.results import Results
@@ -73,7 +72,6 @@ class HmiServer:
         self.users = UserStore.in_data_dir(self.data_dir)
         self.audit = AuditLog.in_data_dir(self.data_dir, clock)
         self.sessions = sessions or Sessions()
-        self.journal = AlarmJournal(clock)
         self.results = Results(store, self.status.history)
         self.hub = LiveHub(self.view)
         self.host, self.port = host, port
@@ -94,11 +92,7 @@ class HmiServer:
         return f"http://{self.host}:{self.port}"
 
     async def start(self) -> None:
-        self.journal.update(self.status.snapshot())
-        self._unsubscribe = [
-            self.status.subscribe(self.journal.update),
-            self.status.subscribe(self.hub.on_snapshot),
-        ]
+        self._unsubscribe = [self.status.subscribe(self.hub.on_snapshot)]
         self.hub.start()
         self._runner = web.AppRunner(self.app, access_log=None, shutdown_timeout=1.0)
         try:
@@ -121,9 +115,7 @@ class HmiServer:
 
     # ------------------------------------------------------------------ the view
     def view(self) -> dict[str, Any]:
-        return build_view(
-            self.status.snapshot(), self.status.history, self.journal, self.devices, self.cell_name
-        )
+        return build_view(self.status.snapshot(), self.status.history, self.devices, self.cell_name)
 
     # ------------------------------------------------------------------ app and middleware
     def _build_app(self) -> web.Application:

@@ -1,6 +1,6 @@
 """What the overview page shows, computed from the status store's snapshot and history (never
 kept here): the commands the PackML state accepts now, the PackML Admin counters, yield, cycle
-times, interlocks, device links, the alarm journal and the banner's most severe alarm."""
+times, interlocks, the recipe, device links, the open alarms and the banner's most severe alarm."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cell.config import CellConfig
-from cell.hmi.alarms import AlarmJournal
+from cell.hmi.alarms import open_alarms as open_alarm_dicts
 from cell.packml import Command, PackML
 from cell.status import AlarmCode, Counters, PartResult, StatusSnapshot
 
@@ -89,13 +89,34 @@ def production(
 
 
 def interlocks(snap: StatusSnapshot) -> dict[str, dict[str, Any]]:
-    """The door and e-stop as the status store knows them: through their latched alarms (the
-    store does not carry the PLC's inputs themselves)."""
+    """The e-stop chain and the door: the PLC's input now (``ok`` None: not available, no PLC
+    reading; never shown as OK) and whether its alarm is still latched. ``tripped``: either."""
     codes = {a.code for a in snap.alarms}
-    return {
-        "estop": {"tripped": AlarmCode.ESTOP in codes, "source": "alarm ESTOP"},
-        "door": {"tripped": AlarmCode.DOOR_OPEN in codes, "source": "alarm DOOR_OPEN"},
-    }
+    out = {}
+    for name, ok, code, source in (
+        ("estop", snap.interlocks.estop_ok, AlarmCode.ESTOP, "PLC discrete input 3 estop_ok"),
+        (
+            "door",
+            snap.interlocks.door_closed,
+            AlarmCode.DOOR_OPEN,
+            "PLC discrete input 2 door_closed",
+        ),
+    ):
+        latched = code in codes
+        out[name] = {
+            "ok": ok,
+            "available": ok is not None,
+            "latched": latched,
+            "tripped": latched or ok is False,
+            "source": source,
+        }
+    return out
+
+
+def recipe(snap: StatusSnapshot) -> dict[str, Any] | None:
+    """The recipe the PLC last asked for, with the book's name and version (None: no part has
+    asked for one yet)."""
+    return None if snap.recipe is None else snap.recipe.to_dict()
 
 
 def links(snap: StatusSnapshot, devices: Sequence[DeviceInfo]) -> dict[str, dict[str, Any]]:
@@ -114,12 +135,11 @@ def links(snap: StatusSnapshot, devices: Sequence[DeviceInfo]) -> dict[str, dict
 def build_view(
     snap: StatusSnapshot,
     history: Sequence[PartResult],
-    journal: AlarmJournal,
     devices: Sequence[DeviceInfo],
     cell_name: str,
 ) -> dict[str, Any]:
-    open_alarms = [e.to_dict() for e in journal.open_entries()]
-    banner = next((a for a in open_alarms if a["state"] != "cleared_ack"), None)
+    open_alarms = open_alarm_dicts(snap)
+    banner = open_alarms[0] if open_alarms else None
     return {
         "cell": cell_name,
         "status": snap.to_dict(),
@@ -128,6 +148,7 @@ def build_view(
         "allowed_commands": allowed_commands(snap),
         "production": production(snap.counters, history),
         "interlocks": interlocks(snap),
+        "recipe": recipe(snap),
         "links": links(snap, devices),
         "alarms": open_alarms,
         "banner": banner,
