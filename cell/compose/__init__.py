@@ -56,5 +56,6 @@ COMMAND_MODULES: tuple[str, ...] = (
     "sim.study.bench",
     "sim.camera.cli_render",
     "cell.cli.plan",
+    "cell.cli.recipe",
     "sim.robot.cli",
 )

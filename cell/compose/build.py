@@ -35,6 +35,7 @@ from cell.lighting import (
     runnable_light,
 )
 from cell.recipe import golden as golden_mod
+from cell.recipe import versions
 from cell.recipe.book import RecipeBook
 from cell.recipe.schema import Recipe, load_recipe
 from cell.results.alarm_journal import AlarmJournal
@@ -264,8 +265,11 @@ def light_twin_args(name: str, light: LightSource, layout: CellLayout) -> tuple[
 
 def load_book(config: CellConfig) -> RecipeBook:
     if config.recipes:
-        return RecipeBook({(r := load_recipe(p)).id: r for p in config.recipes})
-    return RecipeBook.from_dir(config.recipes_dir)
+        book = RecipeBook({(r := load_recipe(p)).id: r for p in config.recipes})
+    else:
+        book = RecipeBook.from_dir(config.recipes_dir)
+    # the versions activated in the HMI's recipe authoring (cell.recipe.versions)
+    return versions.with_active(book, config.data_dir)
 
 
 def camera_model(config: CellConfig) -> CameraModel:
