@@ -49,6 +49,8 @@ class RuntimeState(IntEnum):
     PLAYING = 2
 
 
+# how fast the arm stops when its program is stopped (the twin's choice: ur-rtde's stopJ default)
+PROGRAM_STOP_DECEL_RAD_S2 = 2.0
 UNLOCK_TOO_EARLY = (
     "Cannot unlock protective stop until 5s after occurrence. "
     "Always inspect cause of protective stop before unlocking"
@@ -336,8 +338,13 @@ class UrControllerSim:
         self.end_servo_and_speed()
 
     async def stop_program(self) -> None:
+        """The program is stopped (dashboard ``stop``, power off, a restart): the arm
+        decelerates and stays, as a stopped program leaves it, instead of going on to the
+        target of the move it was in."""
         task = self._program
         self._cancel_program()
+        if self._motion is not None and self.safety_mode == SafetyMode.NORMAL:
+            self.stop_motion(PROGRAM_STOP_DECEL_RAD_S2)
         if task is not None:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await task

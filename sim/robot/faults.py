@@ -6,6 +6,8 @@
   connections stay open. ur-rtde gives up after 2.5 s without data.
 - ``resume``: end a stall.
 - ``drop``: close every dashboard, script and RTDE connection at once (the ports stay up).
+- ``stop_program``: the running program is stopped as by ``stop`` on the dashboard (someone at
+  the pendant or another dashboard client); the arm decelerates and stays.
 - ``restart`` (``down_s``): a controller restart: every connection closes, the ports are down
   for ``down_s`` wall seconds, the program is gone, registers are cleared; the arm keeps its pose.
 Inspection: ``state`` (joints, TCP pose, modes, program, IO), ``messages`` (the log the twin keeps
@@ -54,6 +56,10 @@ class RobotFaults:
         await twin.rtde.drop_connections()
         await twin.script.drop_connections()
         await twin.dashboard.drop_connections()
+
+    async def stop_program(self) -> None:
+        self._ctl.messages.append("program stopped from the dashboard (injected fault)")
+        await self._ctl.stop_program()
 
     async def restart(self, down_s: float = 2.0) -> None:
         twin, ctl = self._twin, self._ctl
@@ -117,6 +123,10 @@ class RobotFaults:
             await self.restart(float(a.get("down_s", 2.0)))
             return {}
 
+        async def stop_program(_: dict[str, Any]) -> dict[str, Any]:
+            await self.stop_program()
+            return {}
+
         def pstop(a: dict[str, Any]) -> dict[str, Any]:
             self.protective_stop(float(a.get("after_s", 0.0)))
             return {}
@@ -140,6 +150,7 @@ class RobotFaults:
             "resume": resume,
             "drop": drop,
             "restart": restart,
+            "stop_program": stop_program,
             "state": lambda _a: self.state(),
             "messages": lambda _a: {"messages": self._ctl.messages[-50:]},
             "set_inputs": set_inputs,
