@@ -47,3 +47,50 @@ def test_clear_faults_ends_both(fw: ScreenFirmware) -> None:
     assert fw.feed(b"BRIG?\n") == b"OK 100.0\n"
     with pytest.raises(ValueError, match="count"):
         fw.drop_answers(-1)
+
+
+async def test_a_slow_render_is_not_a_camera_timeout() -> None:
+    """The camera twin's render is the simulation's cost, not the camera's latency: a busy host
+    (here: a renderer slower than the capture's deadline) still gets its frame (issue 19 s2;
+    the fault matrix's camera rows were INCOMPLETE for 'render exceeded 5.0 s' under load)."""
+    import math
+    import time
+
+    import numpy as np
+
+    from cell.clock import ManualClock
+    from sim.camera.mesh_scene import Intrinsics, look_at, plate_part
+    from sim.camera.twin import ProjectorView, SimCamera
+    from sim.camera.twin_wiring import make_renderer
+
+    class SlowRenderer:
+        def __init__(self) -> None:
+            self.inner = make_renderer("numpy", "draft")
+
+        def render(self, scene: object) -> np.ndarray:
+            time.sleep(0.3)  # longer than the capture's 0.05 s deadline below
+            return self.inner.render(scene)  # type: ignore[arg-type]
+
+    async def pose() -> np.ndarray:
+        return look_at((0.0, 0.0, 300.0), (0.0, 0.0, 0.0))
+
+    async def view() -> ProjectorView:
+        return ProjectorView(np.ones((64, 64, 3), np.float32), 1.0, 1)
+
+    a = math.radians(30)
+    cam = SimCamera(
+        plate_part("dielectric"),
+        Intrinsics(40, 40, 40 / 16.0 * 300.0, 20, 20),
+        pose,
+        view,
+        engine=SlowRenderer(),
+        clock=ManualClock(100.0),
+        projector_pose=look_at((300 * math.sin(a), 0.0, 300 * math.cos(a)), (0.0, 0.0, 0.0)),
+        projector_throw=12.0,
+    )
+    await cam.connect()
+    try:
+        frame = await cam.capture(timeout_s=0.05)
+        assert frame.image.shape[:2] == (40, 40)
+    finally:
+        await cam.close()

@@ -84,6 +84,7 @@ PIXEL_FORMATS = ("rgb8", "rgb12", "mono8", "mono12")
 # a-priori exposure rule (sim.camera.sensor.STUDY_EXPOSURE) put on a time scale.
 REFERENCE_EXPOSURE_US = 10_000.0
 FAULTS = ("no_frames", "black", "saturated", "stale", "late", "disconnect")
+RENDER_HANG_S = 120.0  # a renderer that takes longer has hung (see capture)
 
 
 class SimCamera(DeviceBase):
@@ -310,10 +311,14 @@ class SimCamera(DeviceBase):
             exposure_s = self.settings.exposure_us * 1e-6
             await self.clock.sleep(self.trigger_latency_s + exposure_s)
             t0 = time.perf_counter()
+            # The render is the simulation's cost, not the camera's latency (a real camera's
+            # frame comes after its exposure whatever the host is doing): a busy host must not
+            # make the twin miss its deadline (issue 19 s2). RENDER_HANG_S only guards a hung
+            # renderer; the camera's own lateness is the ``late`` and ``no_frames`` faults.
             try:
-                signal = await asyncio.wait_for(self._render(scene), timeout_s)
+                signal = await asyncio.wait_for(self._render(scene), RENDER_HANG_S)
             except TimeoutError:
-                raise DeviceTimeout(self.name, f"render exceeded {timeout_s} s") from None
+                raise DeviceTimeout(self.name, f"render hung for {RENDER_HANG_S} s") from None
             render_s = time.perf_counter() - t0
             late = float(self.faults.get("late", 0.0))
             if late > 0:
