@@ -1,0 +1,344 @@
+// Recipe authoring (engineers): plain JavaScript, no framework. The server checks every right
+// and every recipe; this page shows what it answers, at the field where it can.
+"use strict";
+
+const $ = (id) => document.getElementById(id);
+const el = (tag, attrs = {}, ...children) => {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === "text") e.textContent = v;
+    else if (k === "class") e.className = v;
+    else e.setAttribute(k, v);
+  }
+  for (const c of children) e.append(c);
+  return e;
+};
+const fmt = (v, d = 2) => (v === null || v === undefined ? "-" : Number(v).toFixed(d));
+const fmtTime = (t) => (t ? new Date(t * 1000).toLocaleString() : "");
+
+let session = null;
+const state = { name: null, draft: null, planned: [], planDir: null, version: null, upload: null, checkTimer: null, checkSeq: 0 };
+
+async function api(path, body, method) {
+  const opts = { credentials: "same-origin", headers: {} };
+  if (body !== undefined) {
+    opts.method = method || "POST";
+    opts.headers["X-CSRF-Token"] = session ? session.csrf : "";
+    if (body instanceof ArrayBuffer || body instanceof Blob) {
+      opts.headers["Content-Type"] = "application/octet-stream";
+      opts.body = body;
+    } else {
+      opts.headers["Content-Type"] = "application/json";
+      opts.body = JSON.stringify(body);
+    }
+  }
+  const r = await fetch(path, opts);
+  if (r.status === 401) { location.href = "/login"; throw new Error("logged out"); }
+  const data = await r.json().catch(() => ({}));
+  return { status: r.status, ok: r.ok, data };
+}
+
+function say(id, text, bad) {
+  const m = $(id);
+  m.textContent = text || "";
+  m.className = "msg" + (bad ? " err" : "");
+}
+
+// ---------------------------------------------------------------- the list
+async function loadList() {
+  const r = await api("/api/authoring/recipes");
+  if (!r.ok) { say("list-msg", r.data.error, true); return null; }
+  const c = r.data;
+  $("cell-state").textContent = `cell ${c.state}`;
+  $("cell-config").textContent = `for ${c.config}`;
+  const body = $("recipes");
+  body.replaceChildren();
+  if (!c.recipes.length) body.append(el("tr", {}, el("td", { colspan: "8", class: "muted", text: "no recipes authored yet" })));
+  for (const rec of c.recipes) {
+    for (const v of rec.versions.slice().reverse()) {
+      const open = el("button", { type: "button", "data-testid": "recipe-open", "data-recipe": rec.name, "data-version": String(v.version), text: "Open" });
+      open.onclick = () => openVersion(rec.name, v.version);
+      const g = v.golden.taught ? `taught (${v.golden.parts} parts, ${v.golden.version})` : "not taught";
+      body.append(el("tr", { "data-testid": "recipe-row", "data-recipe": rec.name, "data-version": String(v.version) },
+        el("td", { text: rec.name }), el("td", { text: `v${v.version}` }), el("td", { text: v.author }),
+        el("td", { text: fmtTime(v.time) }), el("td", { class: "hash", text: v.sha256.slice(0, 12) }),
+        el("td", { text: g }), el("td", { class: rec.active === v.version ? "active" : "", text: rec.active === v.version ? "ACTIVE" : "" }),
+        el("td", {}, open)));
+    }
+  }
+  return c;
+}
+
+function fillForm(c) {
+  const sel = (id, options, value) => {
+    const s = $(id);
+    for (const o of options) s.append(el("option", { value: o, text: o }));
+    if (value) s.value = value;
+  };
+  sel("recipe-material", c.materials, "metal");
+  sel("recipe-pattern", c.patterns, "interlaced-xy");
+  sel("recipe-part", c.parts);
+  for (const [k, v] of Object.entries(c.plan_defaults)) {
+    const input = $(`plan-${k}`);
+    if (input) input.value = k === "coverage" ? String(+(v * 100).toFixed(3)) : String(v);
+  }
+  state.maxMesh = c.max_mesh_bytes;
+}
+
+// ---------------------------------------------------------------- mesh upload, in pieces
+async function uploadMesh(file) {
+  state.upload = null;
+  say("mesh-msg", `${file.name}: sending ${file.size} bytes`);
+  const begun = await api("/api/authoring/uploads", { filename: file.name, size: file.size });
+  if (!begun.ok) { say("mesh-msg", begun.data.error, true); return; }
+  const { id, piece_bytes: step } = begun.data;
+  for (let at = 0; at < file.size; at += step) {
+    const piece = await file.slice(at, at + step).arrayBuffer();
+    const r = await api(`/api/authoring/uploads/${id}?offset=${at}`, piece, "PUT");
+    if (!r.ok) { say("mesh-msg", r.data.error, true); return; }
+  }
+  const done = await api(`/api/authoring/uploads/${id}/finish`, {});
+  if (!done.ok) { say("mesh-msg", done.data.error, true); return; }
+  const m = done.data.mesh;
+  state.upload = id;
+  $("recipe-part").value = "";
+  if (!$("recipe-name").value) $("recipe-name").value = file.name.replace(/\.[^.]*$/, "").toLowerCase().replace(/[^a-z0-9_-]/g, "-");
+  say("mesh-msg", `${done.data.filename}: ${m.faces} faces, ${m.extent_mm.map((e) => fmt(e, 1)).join(" x ")} mm, ` +
+    `${fmt(m.area_mm2, 0)} mm² ${m.watertight ? "(closed)" : "(open surface)"}`);
+}
+
+// ---------------------------------------------------------------- jobs
+async function follow(jobId, bar, msg, cancel) {
+  for (;;) {
+    const r = await api(`/api/authoring/jobs/${jobId}`);
+    if (!r.ok) { say(msg, r.data.error, true); return null; }
+    const j = r.data.job;
+    $(bar).value = j.progress;
+    if (j.state === "running" || j.state === "queued") {
+      say(msg, `${j.message || j.state} · ${fmt(j.elapsed_s, 0)} s`);
+      await new Promise((res) => setTimeout(res, 400));
+      continue;
+    }
+    if (cancel) $(cancel).disabled = true;
+    if (j.state === "done") return j;
+    say(msg, j.state === "cancelled" ? "cancelled" : `failed: ${j.error}`, j.state !== "cancelled");
+    return null;
+  }
+}
+
+async function runPlan() {
+  const name = $("recipe-name").value.trim();
+  const part = $("recipe-part").value;
+  const mesh = part ? { part } : state.upload ? { upload: state.upload } : null;
+  if (!mesh) { say("plan-msg", "upload a mesh or pick a part first", true); return; }
+  const num = (k) => ($(`plan-${k}`).value === "" ? undefined : Number($(`plan-${k}`).value));
+  const body = {
+    name, mesh, material: $("recipe-material").value, pattern: $("recipe-pattern").value,
+    px_per_mm: num("px_per_mm"), threshold: num("threshold"), step_deg: num("step_deg"),
+    limit_deg: num("limit_deg"), time_limit_s: num("time_limit_s"),
+    coverage: num("coverage") === undefined ? undefined : num("coverage") / 100,
+  };
+  if ($("recipe-id").value) body.id = Number($("recipe-id").value);
+  const r = await api("/api/authoring/plan", body);
+  if (!r.ok) { say("plan-msg", r.data.error, true); return; }
+  state.upload = null;  // the recipe's folder holds the mesh now
+  $("plan-cancel").disabled = false;
+  $("plan-cancel").onclick = () => api(`/api/authoring/jobs/${r.data.job.id}/cancel`, {});
+  $("plan-run").disabled = true;
+  const j = await follow(r.data.job.id, "plan-progress", "plan-msg", "plan-cancel");
+  $("plan-run").disabled = false;
+  if (!j) return;
+  const s = j.result.summary;
+  say("plan-msg", `planned in ${fmt(s.seconds, 1)} s`);
+  state.name = name;
+  state.draft = j.result.recipe;
+  state.planned = j.result.rows;
+  state.planDir = j.result.plan_dir;
+  state.version = null;
+  showPlan(s, j.result.picture);
+  editor();
+}
+
+function showPlan(s, picture) {
+  $("plan-poses").textContent = s ? `${s.poses} / ${s.captures}` : "-";
+  const cov = s ? (s.render_coverage_pct ?? s.coverage_pct) : null;
+  $("plan-coverage").textContent = cov === null ? "-" : `${fmt(cov, 2)} %`;
+  $("plan-why").textContent = s && s.not_inspected_mm2
+    ? "Not inspected: " + Object.entries(s.not_inspected_mm2).map(([k, v]) => `${k.replaceAll("_", " ")} ${fmt(v, 1)} mm²`).join(", ")
+    : "";
+  const img = $("plan-picture");
+  img.hidden = !picture;
+  if (picture) img.src = `${picture}?t=${Date.now()}`;
+}
+
+// ---------------------------------------------------------------- the capture editor
+const FIELDS = [
+  ["yaw_deg", (c) => c.yaw_deg, (c, v) => { c.yaw_deg = v; }],
+  ["pitch_deg", (c) => c.pitch_deg, (c, v) => { c.pitch_deg = v; }],
+  ["exposure_us", (c) => c.exposure_us ?? "", (c, v) => { if (v === null) delete c.exposure_us; else c.exposure_us = v; }],
+  ["pattern_shift.x", (c) => (c.pattern_shift || {}).x ?? 0, (c, v) => { c.pattern_shift = { ...(c.pattern_shift || { y: 0 }), x: v ?? 0 }; }],
+  ["pattern_shift.y", (c) => (c.pattern_shift || {}).y ?? 0, (c, v) => { c.pattern_shift = { ...(c.pattern_shift || { x: 0 }), y: v ?? 0 }; }],
+];
+
+function editor() {
+  $("edit-section").hidden = false;
+  $("edit-title").textContent = state.version ? `${state.name} v${state.version}` : `${state.name} (draft, not saved)`;
+  const body = $("captures");
+  body.replaceChildren();
+  state.draft.captures.forEach((c, i) => {
+    const tr = el("tr", { "data-testid": "capture-row", "data-index": String(i) }, el("td", { text: String(i) }));
+    for (const [field, get, set] of FIELDS) {
+      const input = el("input", { type: "number", step: "any", "data-field": field, "data-testid": `capture-${field.replace(".", "-")}`, value: String(get(c)) });
+      input.onchange = () => { set(c, input.value === "" ? null : Number(input.value)); scheduleCheck(); };
+      tr.append(el("td", {}, input));
+    }
+    const p = state.planned[i];
+    tr.append(el("td", { class: "reach", "data-testid": "capture-reach", text: "…" }), el("td", { text: p ? fmt(p.new_area_mm2, 1) : "-" }));
+    const move = (d) => () => {
+      const j = i + d;
+      if (j < 0 || j >= state.draft.captures.length) return;
+      for (const a of [state.draft.captures, state.planned]) [a[i], a[j]] = [a[j], a[i]];
+      editor(); scheduleCheck();
+    };
+    const up = el("button", { type: "button", "data-testid": "capture-up", text: "▲" });
+    up.onclick = move(-1);
+    const down = el("button", { type: "button", "data-testid": "capture-down", text: "▼" });
+    down.onclick = move(1);
+    const rm = el("button", { type: "button", "data-testid": "capture-remove", text: "Remove" });
+    rm.onclick = () => { state.draft.captures.splice(i, 1); state.planned.splice(i, 1); editor(); scheduleCheck(); };
+    tr.append(el("td", { class: "nowrap" }, up, down, rm));
+    body.append(tr);
+  });
+  scheduleCheck(0);
+}
+
+function scheduleCheck(delay = 250) {
+  clearTimeout(state.checkTimer);
+  $("recipe-check").textContent = "checking…";
+  $("recipe-check").className = "check";
+  state.checkTimer = setTimeout(runCheck, delay);
+}
+
+function showCheck(check) {
+  for (const input of document.querySelectorAll("#captures input")) { input.classList.remove("invalid"); input.title = ""; }
+  const box = $("recipe-check");
+  box.replaceChildren();
+  box.className = "check " + (check.ok ? "ok" : "bad");
+  box.append(el("div", { "data-testid": "check-verdict", text: check.ok ? "Would run on the cell (schema, reach, collisions, sensor, exposure)" : `Would NOT run: ${check.problems.length} problem(s)` }));
+  for (const p of check.problems) {
+    box.append(el("div", { class: "problem", "data-testid": "check-problem", "data-kind": p.kind, text: `[${p.kind}] ${p.text}` }));
+    const m = /captures\[(\d+)\]\.([a-z_]+(?:\.[xy])?)/.exec(p.text) || /capture (\d+) /.exec(p.text);
+    if (!m) continue;
+    const row = document.querySelector(`#captures tr[data-index="${m[1]}"]`);
+    const input = row && (m[2] ? row.querySelector(`input[data-field="${m[2]}"]`) : row.querySelector("input"));
+    if (input) { input.classList.add("invalid"); input.title = p.text; }
+  }
+  (check.captures || []).forEach((c, i) => {
+    const cell = document.querySelector(`#captures tr[data-index="${i}"] td.reach`);
+    if (cell) { cell.textContent = c.reachable ? "ok" : "NO"; cell.className = "reach" + (c.reachable ? "" : " bad"); }
+  });
+  $("edit-coverage").textContent = check.coverage_pct === undefined || check.coverage_pct === null ? "-" : `${fmt(check.coverage_pct, 2)} %`;
+  $("plan-cycle").textContent = check.cycle_s ? `${fmt(check.cycle_s, 1)} s` : "-";
+  $("recipe-save").disabled = !check.ok;
+}
+
+async function runCheck() {
+  const seq = ++state.checkSeq;
+  const r = await api("/api/authoring/check", { name: state.name, recipe: state.draft });
+  if (seq !== state.checkSeq) return;  // an older answer after a newer edit
+  if (!r.ok) { $("recipe-check").textContent = r.data.error; $("recipe-check").className = "check bad"; return; }
+  showCheck(r.data.check);
+}
+
+async function save() {
+  const r = await api(`/api/authoring/recipes/${state.name}/save`, { recipe: state.draft, note: $("save-note").value, plan_dir: state.planDir });
+  if (!r.ok) {
+    say("save-msg", r.data.error, true);
+    if (r.data.check) showCheck(r.data.check);
+    return;
+  }
+  const v = r.data.version;
+  $("recipe-version").textContent = `v${v.version}`;
+  say("save-msg", `saved ${state.name} v${v.version} (sha256 ${v.sha256.slice(0, 12)})`);
+  $("diff").hidden = false;
+  $("diff").textContent = r.data.diff;
+  await loadList();
+  await openVersion(state.name, v.version, true);
+}
+
+// ---------------------------------------------------------------- a version
+async function openVersion(name, n, keepDiff) {
+  const r = await api(`/api/authoring/recipes/${name}/v/${n}`);
+  if (!r.ok) { say("list-msg", r.data.error, true); return; }
+  const v = r.data;
+  state.name = name; state.version = n; state.draft = v.recipe; state.planned = v.rows; state.planDir = null;
+  $("new-section").hidden = true;
+  if (!keepDiff) { $("diff").hidden = true; $("recipe-version").textContent = `v${n}`; say("save-msg", ""); }
+  const plan = v.recipe.plan || {};
+  showPlan({ poses: new Set(v.recipe.captures.map((c) => `${c.yaw_deg},${c.pitch_deg}`)).size, captures: v.recipe.captures.length,
+    coverage_pct: plan.coverage_pct ?? null }, v.picture ? `/api/authoring/recipes/${name}/v/${n}/picture` : null);
+  const g = v.meta.golden;
+  $("edit-golden").textContent = g.taught ? `taught, ${g.parts} parts (${v.check.golden})` : "not taught";
+  editor();
+  $("version-section").hidden = false;
+  $("version-title").textContent = `${name} v${n}${v.active ? " (ACTIVE)" : ""}`;
+  $("recipe-export").href = `/api/authoring/recipes/${name}/v/${n}/yaml`;
+  say("activate-msg", v.active ? "this version is active on the cell" : v.check.ok ? "would run: ready to activate" : "not ready: " + v.check.problems.map((p) => p.text).join("; "), !v.active && !v.check.ok);
+}
+
+async function teach() {
+  const r = await api(`/api/authoring/recipes/${state.name}/v/${state.version}/teach`, { parts: Number($("teach-parts").value) });
+  if (!r.ok) { say("teach-msg", r.data.error, true); return; }
+  $("recipe-teach").disabled = true;
+  const j = await follow(r.data.job.id, "teach-progress", "teach-msg", null);
+  $("recipe-teach").disabled = false;
+  if (!j) return;
+  say("teach-msg", `taught ${j.result.parts} parts: golden ${j.result.golden}`);
+  await loadList();
+  const keep = $("teach-msg").textContent;
+  await openVersion(state.name, state.version, true);
+  say("teach-msg", keep);
+}
+
+async function activate() {
+  const r = await api(`/api/authoring/recipes/${state.name}/v/${state.version}/activate`, {});
+  if (!r.ok) {
+    const why = r.data.check ? ": " + r.data.check.problems.map((p) => p.text).join("; ") : "";
+    say("activate-msg", r.data.error + why, true);
+    return;
+  }
+  say("activate-msg", `${r.data.name} v${r.data.version} is active (PLC recipe ${r.data.id}); the cell runs it from its next start`);
+  await loadList();
+  $("version-title").textContent = `${state.name} v${state.version} (ACTIVE)`;
+}
+
+async function importYaml() {
+  const r = await api(`/api/authoring/recipes/${state.name}/import`, { yaml: $("import-yaml").value });
+  if (!r.ok) { say("import-msg", r.data.error + (r.data.check ? ": " + r.data.check.problems.map((p) => p.text).join("; ") : ""), true); return; }
+  say("import-msg", `imported as v${r.data.version.version}`);
+  await loadList();
+}
+
+document.addEventListener("DOMContentLoaded", async () => {
+  session = (await api("/api/session")).data;
+  $("who").textContent = `${session.user} (${session.role})`;
+  $("logout").onclick = async () => { await api("/api/logout", {}); location.href = "/login"; };
+  const c = await loadList();
+  if (!c) return;
+  fillForm(c);
+  $("recipe-new").onclick = () => { $("new-section").hidden = false; $("edit-section").hidden = true; $("version-section").hidden = true; $("recipe-name").focus(); };
+  $("mesh-upload").onchange = () => { const f = $("mesh-upload").files[0]; if (f) uploadMesh(f); };
+  $("recipe-part").onchange = () => { if ($("recipe-part").value && !$("recipe-name").value) $("recipe-name").value = $("recipe-part").value.replace(/\.[^.]*$/, ""); };
+  $("plan-run").onclick = runPlan;
+  $("capture-add").onclick = () => {
+    const caps = state.draft.captures;
+    const last = caps[caps.length - 1] || { yaw_deg: 0, pitch_deg: 0, standoff_mm: 300 };
+    caps.push({ yaw_deg: last.yaw_deg, pitch_deg: last.pitch_deg, standoff_mm: last.standoff_mm, roi: last.roi });
+    state.planned.push(null);
+    editor();
+  };
+  $("recipe-save").onclick = save;
+  $("recipe-teach").onclick = teach;
+  $("recipe-activate").onclick = activate;
+  $("recipe-import").onclick = importYaml;
+});
