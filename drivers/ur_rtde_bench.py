@@ -6,8 +6,10 @@ dropped connections, a controller restart, a protective stop, the program stoppe
 dashboard, and two faults of the worker process itself (a segfault, a hang). Each run checks that
 the move ends with the right error within a bound (never a hang) and that the driver moves again
 once the cause is gone, and prints one table: runs, right errors, moves after, worker crashes not
-injected, hangs, time from the fault to the error (detect) and from the cause gone to the next
-finished move (back). The HIL tests (hil_tests/test_robot_faults_hil.py) run each scenario once.
+injected, hangs, time from the fault to the error (detect) and from the cause gone to the first
+answer (back: for the faults that cost the worker, a fresh one started and connected; for a
+protective stop, from the operator's unlock). The HIL tests (hil_tests/test_robot_faults_hil.py)
+run each scenario once.
 """
 
 from __future__ import annotations
@@ -108,7 +110,7 @@ class Run:
     error: BaseException | None  # what the faulted move raised (None: it finished)
     right: bool
     detect_s: float  # fault injected -> the move's error
-    back_s: float  # cause gone -> the next move finished (nan: it never did)
+    back_s: float  # cause gone -> the robot answers again (nan: it never did)
     moved_after: bool
     hung: bool
     crashes: int  # workers that died of a signal we did not send
@@ -121,9 +123,20 @@ def _drops_by_crash(robot: UrRobot, seen: list[str]) -> int:
     return sum("died of" in w for w in seen)
 
 
-async def _move_again(robot: UrRobot, tries: int = 30) -> bool:
-    """The operator's next start: moves until one finishes (each try bounded by the driver's
+async def _answers_again(robot: UrRobot, tries: int = 30) -> bool:
+    """The operator's reset: asks the robot until it answers (each try bounded by the driver's
     own deadlines; a try made while the cause is still there fails and is retried)."""
+    for _ in range(tries):
+        try:
+            await asyncio.wait_for(robot.safety(), HANG_S)
+            return True
+        except DeviceError:
+            await asyncio.sleep(0.2)
+    return False
+
+
+async def _move_again(robot: UrRobot, tries: int = 30) -> bool:
+    """The operator's next start: moves until one finishes, retried as above."""
     for _ in range(tries):
         try:
             await asyncio.wait_for(robot.move_joints(WORK, 1.05, 1.4), HANG_S)
@@ -153,8 +166,9 @@ async def run_fault(robot: UrRobot, rig: TwinRig, fault: str) -> Run:
     detect = time.monotonic() - t0
     crashes = _drops_by_crash(robot, seen)
     gone_at = await clear(robot, rig, t0)
+    answers = await _answers_again(robot)
+    back = time.monotonic() - gone_at if answers else float("nan")
     moved = await _move_again(robot)
-    back = time.monotonic() - gone_at if moved else float("nan")
     crashes = _drops_by_crash(robot, seen)
     right = error is not None and expected(error)
     if fault == "worker_segfault":

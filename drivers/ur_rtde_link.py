@@ -58,6 +58,7 @@ class WorkerLink:
         self._pending: dict[int, _Pending] = {}
         self._next_id = 0
         self.gone: str | None = None  # why it ended, once it has
+        self._exit_task: asyncio.Task[None] | None = None
 
     # ------------------------------------------------------------------------- process
 
@@ -103,7 +104,11 @@ class WorkerLink:
         return None if self.process is None else self.process.pid
 
     def usable(self) -> bool:
-        return self.gone is None and self.loop is asyncio.get_running_loop()
+        return (
+            self.gone is None
+            and self._exit_task is None
+            and self.loop is asyncio.get_running_loop()
+        )
 
     def kill(self, why: str = "killed") -> None:
         """SIGKILL the worker (no cleanup inside ur-rtde can hang or crash) and fail every
@@ -122,6 +127,10 @@ class WorkerLink:
         while self.process.poll() is None and time.monotonic() < end:  # noqa: ASYNC110
             await asyncio.sleep(0.01)
         return self.process.returncode
+
+    async def _ended_when_reaped(self) -> None:
+        code = await self.reap(1.0)
+        self._ended(_exit_text(code))
 
     def _ended(self, why: str) -> None:
         if self.gone is None:
@@ -151,8 +160,14 @@ class WorkerLink:
         else:
             why = ""
         if not chunk:
-            code = self.process.poll() if self.process is not None else None
-            self._ended(why or _exit_text(code))
+            if why or self.loop is None:
+                self._ended(why or _exit_text(None))
+                return
+            # the pipe closes as the process dies, a moment before its exit status can be read:
+            # the callers learn how it ended (a signal says it crashed)
+            assert self.loop is not None
+            self.loop.remove_reader(self._from_worker)
+            self._exit_task = self.loop.create_task(self._ended_when_reaped())
             return
         self._buf += chunk
         while b"\n" in self._buf:

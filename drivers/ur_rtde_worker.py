@@ -145,20 +145,24 @@ class Worker:
             raise Fail(LINK_DOWN, "RTDE control link lost")
 
     def _fresh(self, stale_s: float) -> float:
-        """Wait until the receive interface has data newer than at the last look (at most one
-        frame normally); STALLED if none comes in ``stale_s``. Nothing is commanded here, so a
-        broken link is LINK_DOWN (the driver may retry on fresh interfaces)."""
+        """Wait for an RTDE package newer than the one there when asked (one frame period at
+        most, normally), so what is read was sent after the request; STALLED if none comes in
+        ``stale_s``. Nothing is commanded here, so a broken link is LINK_DOWN (the driver may
+        retry on fresh interfaces)."""
         end = time.monotonic() + stale_s
+        first = None
         while True:
             if not self.receive.isConnected():
                 raise Fail(LINK_DOWN, "RTDE receive link lost")
             ts = float(self.receive.getTimestamp())
-            if ts != self._ts:
+            if first is None:
+                first = ts
+            elif ts != first:
                 self._ts = ts
                 return ts
             if time.monotonic() > end:
                 raise Fail(STALLED, f"no RTDE data from {self.host} for {stale_s} s")
-            time.sleep(0.002)
+            time.sleep(0.001)
 
     # --------------------------------------------------------------------------- requests
 
@@ -184,7 +188,11 @@ class Worker:
             raise Fail(EMERGENCY_STOP, f"{what}: emergency stop active")
 
     def _ended(self, what: str) -> Fail:
-        """Why a command was refused or a move ended early."""
+        """Why a command was refused or a move ended early. The control and receive interfaces
+        have a connection each: the control one may see the program end a package before the
+        receive one sees the protective stop that ended it, so one newer package is awaited."""
+        with contextlib.suppress(Fail):
+            self._fresh(0.5)
         if self.receive.isProtectiveStopped():
             return Fail(PROTECTIVE_STOP, f"{what} ended in a protective stop")
         if self.receive.isEmergencyStopped():

@@ -1,0 +1,85 @@
+"""The ur-rtde driver's worker process without a robot: deadlines, a stuck or crashed worker,
+replies after their caller gave up, a robot that is not there. (With the twin:
+tests/test_robot_contract.py and hil_tests/test_robot_faults_hil.py.)"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import signal
+
+import pytest
+
+from cell.hal import DeviceDisconnected
+from drivers import ur_rtde_worker as w
+from drivers.ur_robot import UrRobot
+from drivers.ur_rtde_link import WorkerFailed, WorkerGone, WorkerLate, WorkerLink
+
+NOBODY = "127.0.0.47"  # no twin listens here
+
+pytest.importorskip("rtde_control")
+
+
+async def _link() -> WorkerLink:
+    link = WorkerLink(NOBODY, 125.0)
+    link.start()
+    return link
+
+
+async def test_a_request_the_worker_does_not_know_is_refused() -> None:
+    link = await _link()
+    try:
+        with pytest.raises(WorkerFailed) as info:
+            await link.call("frobnicate", deadline_s=10.0)
+        assert info.value.code == w.REFUSED and "frobnicate" in str(info.value)
+        with pytest.raises(WorkerFailed) as info:  # nothing opened: no link to read from
+            await link.call("state", deadline_s=10.0)
+        assert info.value.code == w.LINK_DOWN
+    finally:
+        link.kill()
+        assert await link.reap() == -signal.SIGKILL
+
+
+async def test_a_stuck_worker_misses_its_deadline_and_a_late_reply_is_dropped() -> None:
+    link = await _link()
+    try:
+        assert link.pid is not None
+        os.kill(link.pid, signal.SIGSTOP)  # as if blocked inside ur-rtde
+        with pytest.raises(WorkerLate, match="no answer"):
+            await link.call("first", deadline_s=0.3)
+        os.kill(link.pid, signal.SIGCONT)  # its reply to the abandoned call comes now
+        with pytest.raises(WorkerFailed, match="'second'"):  # not the first call's reply
+            await link.call("second", deadline_s=10.0)
+    finally:
+        link.kill()
+        await link.reap()
+
+
+async def test_a_crashed_worker_fails_its_callers_with_the_signal() -> None:
+    link = await _link()
+    assert link.pid is not None
+    os.kill(link.pid, signal.SIGSTOP)
+    call = asyncio.create_task(link.call("frobnicate", deadline_s=10.0))
+    await asyncio.sleep(0.1)
+    os.kill(link.pid, signal.SIGSEGV)
+    os.kill(link.pid, signal.SIGCONT)
+    with pytest.raises(WorkerGone, match="SIGSEGV"):
+        await call
+    assert not link.usable()
+    with pytest.raises(WorkerGone):
+        link.send("state")
+
+
+async def test_no_robot_is_a_clear_disconnect_and_leaves_no_worker() -> None:
+    robot = UrRobot(NOBODY, connect_timeout_s=15.0)
+    with pytest.raises(DeviceDisconnected, match="not connected"):
+        await robot.actual_pose()  # before connect()
+    with pytest.raises(DeviceDisconnected, match=f"cannot connect to {NOBODY}"):
+        await robot.connect()
+    assert robot.worker_pid is None
+    with pytest.raises(DeviceDisconnected, match=f"cannot connect to {NOBODY}"):
+        await robot.safety()  # every call tries fresh interfaces once, with its deadline
+    await robot.close()
+    await robot.close()  # twice is fine
+    with pytest.raises(DeviceDisconnected, match="not connected"):
+        await robot.safety()
