@@ -1,8 +1,10 @@
 """The operator HMI in a real Chromium (Debian's package, driven by Playwright) against
 ``cell run --hmi`` on the backbone cell: the PLC and screen twins as their own processes on the
 real wire (no camera or robot, so every part is INCOMPLETE). Log in, start the line, watch
-verdicts arrive, acknowledge the alarm of an e-stop pressed on the PLC twin, and an operator
-refused an engineer's page. ``HMI_SCREENSHOTS=DIR`` saves each page as a PNG (docs/hmi/)."""
+verdicts arrive, acknowledge the alarm of an e-stop pressed on the PLC twin, an operator refused
+an engineer's page, an admin managing users; and on an in-process HMI with a results store: a
+part's drawing with its defects, the alarm history after a restart, interlocks without a PLC
+reading. ``HMI_SCREENSHOTS=DIR`` saves each page as a PNG (docs/hmi/)."""
 
 from __future__ import annotations
 
@@ -59,6 +61,7 @@ def cell_run(tmp_path_factory) -> Iterator[dict]:
     users = UserStore.in_data_dir(tmp / "data")
     users.add("olga", Role.OPERATOR, PASSWORD)
     users.add("erik", Role.ENGINEER, PASSWORD)
+    users.add("ada", Role.ADMIN, PASSWORD)
     cmd = [sys.executable, "-m", "cell", "run", "--config", str(config)]
     cmd += ["--operator-port", "0", "--hmi", "127.0.0.1:0"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
@@ -104,6 +107,15 @@ def log_in(browser, base: str, user: str, screenshot: str | None = None):
     return page
 
 
+def drawn(page, testid: str) -> None:
+    """The drawing's image has loaded (an SVG the browser could draw)."""
+    img = page.get_by_test_id(testid)
+    expect(img).to_be_visible()
+    page.wait_for_function(
+        "id => document.querySelector(`[data-testid=${id}]`).naturalWidth > 0", arg=testid
+    )
+
+
 def control(address: str, cmd: str) -> dict:
     """One request to a twin's JSON-lines control port (blocking: Playwright's loop is running)."""
     host, port = address.rsplit(":", 1)
@@ -124,6 +136,9 @@ def test_operator_starts_the_line_and_verdicts_arrive(cell_run, browser):
     expect(page.get_by_test_id("link-screen")).to_contain_text("SIMULATED")
     expect(page.get_by_test_id("link-robot")).to_contain_text("not in this cell")
     expect(page.get_by_test_id("link-camera")).to_contain_text("not in this cell")
+    # the PLC twin's inputs, and the recipe it asks for as the cell's book has it (plate.yaml)
+    expect(page.get_by_test_id("interlock-estop")).to_have_text("OK")
+    expect(page.get_by_test_id("interlock-door")).to_have_text("CLOSED")
     shot(page, "overview-stopped")
     page.get_by_test_id("cmd-reset").click()
     expect(state).to_have_text("IDLE")
@@ -140,6 +155,9 @@ def test_operator_starts_the_line_and_verdicts_arrive(cell_run, browser):
     assert status["counters"] == {"inspected": 3, "ok": 0, "nok": 0, "incomplete": 3}
     assert status["last_result"]["verdict"] == "INCOMPLETE"
     expect(page.get_by_test_id("counter-defective")).to_have_text("3")
+    expect(page.get_by_test_id("recipe")).to_have_text("1 plate-12mm v1")
+    assert status["recipe"] == {"id": 1, "name": "plate-12mm", "version": 1}
+    assert status["interlocks"] == {"estop_ok": True, "door_closed": True}
     shot(page, "overview")
     page.get_by_test_id("cmd-stop").click()  # the end of the shift, from the page too
     expect(state).to_have_text("STOPPED")
@@ -177,6 +195,9 @@ def test_an_estop_alarm_from_the_plc_twin_is_acknowledged(cell_run, browser):
         ]
     finally:
         control(plc, "estop_release")
+    estop = page.get_by_test_id("interlock-estop")
+    expect(estop).to_contain_text("OK")  # the input is back; its alarm stays until a clear
+    expect(estop).to_contain_text("alarm latched")
     page.get_by_test_id("cmd-clear").click()
     expect(page.get_by_test_id("packml-state")).to_have_text("STOPPED")
     expect(page.get_by_test_id("alarm-list").locator("tr[data-alarm=ESTOP]")).to_have_count(0)
@@ -214,6 +235,7 @@ class _ServedHmi:
         self.ready = threading.Event()
         self.url = ""
         self.controller: Any = None
+        self.plc: Any = None
         self.thread = threading.Thread(target=self._serve, daemon=True)
         self.stop = asyncio.Event()
 
@@ -223,17 +245,43 @@ class _ServedHmi:
 
     async def _main(self) -> None:
         sys.path.insert(0, str(ROOT / "tests"))
-        from fakes import make, run_part, start
+        from fakes import FakePlc, ScriptedInspector, run_part, start
 
+        from cell.clock import ManualClock
+        from cell.config import CellSettings
+        from cell.controller import CellController
         from cell.hmi import DeviceInfo, HmiServer, Role, UserStore
-        from cell.status import Verdict
+        from cell.recipe.book import RecipeBook
+        from cell.recipe.schema import load_recipe
+        from cell.results.alarm_journal import AlarmJournal
+        from cell.status import CellStatus, Verdict
 
         UserStore.in_data_dir(self.data_dir).add("olga", Role.OPERATOR, PASSWORD, replace=True)
         store = _store_with_captures(self.data_dir / "store")
-        plc, ctl = make(Verdict.NOK)
+        plc = FakePlc()
+        self.plc = plc
+        journal = AlarmJournal.in_data_dir(self.data_dir)  # as cell run has it: DATA/alarms.sqlite
+        # the Fake PLC asks for recipe 1: here the demo's emblem, whose mesh the drawings show
+        demo = load_recipe(ROOT / "recipes" / "emblem-demo.yaml")
+        book = RecipeBook({1: demo})
+        ctl = CellController(
+            plc,
+            ScriptedInspector(Verdict.NOK),
+            CellStatus(journal=journal),
+            ManualClock(),
+            CellSettings(scan_period_s=0.01),
+            auto_start=True,
+            recipe_info=lambda rid: (demo.name, demo.version) if rid == 1 else None,
+        )
         devices = [DeviceInfo(n, "sim", True) for n in ("plc", "screen", "robot", "camera")]
         hmi = HmiServer(
-            ctl, self.data_dir, devices, cell_name="sim-cell", store=store, port=self.port
+            ctl,
+            self.data_dir,
+            devices,
+            cell_name="sim-cell",
+            store=store,
+            port=self.port,
+            recipes=book,
         )
         await hmi.start()
         await start(ctl)
@@ -244,6 +292,16 @@ class _ServedHmi:
         await self.stop.wait()
         await hmi.close()
         store.close()
+        journal.close()
+
+    def call(self, fn: Any, *args: Any) -> Any:
+        """Run ``fn(*args)`` (a coroutine function or not) on the HMI's loop and wait for it."""
+
+        async def run() -> Any:
+            out = fn(*args)
+            return await out if asyncio.iscoroutine(out) else out
+
+        return asyncio.run_coroutine_threadsafe(run(), self.loop).result(10)
 
 
 def _store_with_captures(folder: Path):
@@ -307,6 +365,8 @@ def test_a_parts_detail_page_shows_its_captures_and_defects(served, browser):
     page = log_in(browser, served.url, "olga")
     expect(page.get_by_test_id("last-verdict")).to_have_text("NOK")
     expect(page.locator("#last-captures img")).to_have_count(2)  # the store's part, serial 12
+    drawn(page, "last-drawing")  # the emblem's top view, its one defect marked
+    expect(page.get_by_test_id("recipe")).to_have_text("1 emblem-demo v1")
     shot(page, "overview-last-part-nok")
     page.goto(served.url + "/results")
     page.get_by_test_id("filter-verdict").select_option("NOK")
@@ -320,7 +380,11 @@ def test_a_parts_detail_page_shows_its_captures_and_defects(served, browser):
         "() => [...document.querySelectorAll('#part-captures img')].every(i => i.naturalWidth > 0)"
     )
     expect(page.locator("#part-defects tr")).to_have_count(1)
-    expect(page.locator("#drawing circle")).to_have_count(1)
+    drawn(page, "part-drawing")
+    src = page.get_by_test_id("part-drawing").get_attribute("src")
+    svg = page.request.get(served.url + src).text()
+    assert 'class="part"' in svg and re.findall(r'data-n="(\d+)"', svg) == ["1"]
+    assert "top view of emblem.ply" in svg
     shot(page, "part-detail")
     csv = page.request.get(served.url + "/api/parts.csv")
     assert csv.status == 200 and len(csv.text().splitlines()) == 3
@@ -360,4 +424,103 @@ def test_a_protective_stop_says_what_to_do_and_only_an_engineer_may_unlock(serve
     expect(page.get_by_test_id("robot-unlock")).to_be_disabled()  # an operator's page
     expect(page.get_by_test_id("alarm-banner")).to_contain_text("ROBOT_PROTECTIVE_STOP")
     shot(page, "overview-protective-stop")
+    page.context.close()
+
+
+def test_the_alarm_history_is_still_there_after_a_restart(tmp_path, browser):
+    """Raise an alarm, acknowledge it on the page, clear it; restart controller and HMI on the
+    same data folder: the history shows it with who acknowledged, searchable; an alarm the old
+    run left active is closed as 'controller restarted', still waiting for its acknowledgement."""
+    from cell.status import AlarmCode
+
+    with serving(tmp_path) as first:
+        page = log_in(browser, first.url, "olga")
+        status = first.controller.status
+        first.call(status.raise_alarm, AlarmCode.DOOR_OPEN, "door opened while running")
+        first.call(status.raise_alarm, AlarmCode.PART_LEFT, "part 12 left the cell")
+        row = page.get_by_test_id("alarm-list").locator("tr[data-alarm=DOOR_OPEN]")
+        row.get_by_test_id("alarm-ack").click()
+        expect(row).to_contain_text("olga")
+        first.call(status.reset_alarms, {AlarmCode.PART_LEFT})  # the door closed; the part not
+        expect(row).to_have_count(0)
+        page.context.close()
+    with serving(tmp_path) as again:  # a new controller and HMI, the same DATA/alarms.sqlite
+        page = log_in(browser, again.url, "olga")
+        left = page.get_by_test_id("alarm-list").locator("tr[data-alarm=PART_LEFT]")
+        expect(left).to_contain_text("cleared unack")  # ended with its controller, not seen
+        page.goto(again.url + "/alarms")
+        history = page.get_by_test_id("alarm-history")
+        door = history.locator("tr[data-alarm=DOOR_OPEN]")
+        expect(door).to_contain_text("olga")
+        expect(door).to_contain_text("closed")
+        expect(history.locator("tr[data-alarm=PART_LEFT]")).to_contain_text("controller restarted")
+        page.get_by_test_id("alarm-search").fill("olga")
+        page.get_by_test_id("alarm-state").select_option("cleared_ack")
+        page.get_by_test_id("alarm-search-submit").click()
+        expect(history.get_by_test_id("history-row")).to_have_count(1)
+        expect(history.get_by_test_id("history-row")).to_contain_text("DOOR_OPEN")
+        page.get_by_test_id("alarm-search").fill("")
+        page.get_by_test_id("alarm-state").select_option("")
+        page.get_by_test_id("alarm-search-submit").click()
+        expect(history.get_by_test_id("history-row")).to_have_count(2)
+        shot(page, "alarms-history-after-restart")
+        page.context.close()
+
+
+def test_interlocks_without_a_plc_reading_are_not_available(served, browser):
+    page = log_in(browser, served.url, "olga")
+    expect(page.get_by_test_id("interlock-door")).to_have_text("CLOSED")
+    served.plc.down = True
+    served.call(served.controller.scan)
+    for name in ("interlock-estop", "interlock-door"):
+        expect(page.get_by_test_id(name)).to_have_text("NOT AVAILABLE")  # never shown as OK
+    expect(page.get_by_test_id("link-plc")).to_contain_text("DOWN")
+    page.context.close()
+
+
+def test_an_admin_manages_users_and_others_are_refused_the_page(cell_run, browser):
+    base = cell_run["hmi"]
+    page = log_in(browser, base, "olga")
+    expect(page.locator("#nav-users")).to_be_hidden()
+    assert page.goto(base + "/users").status == 403
+    page.context.close()
+    page = log_in(browser, base, "ada")
+    page.locator("#nav-users").click()
+    expect(page).to_have_url(base + "/users")
+    rows = page.get_by_test_id("user-row")
+    expect(rows).to_have_count(3)
+    page.get_by_test_id("user-name").fill("max")
+    page.get_by_test_id("user-role").select_option("operator")
+    page.get_by_test_id("user-password").fill("max-shift-2")
+    page.get_by_test_id("user-add").click()
+    expect(page.get_by_test_id("users-msg")).to_have_text("max added (operator)")
+    expect(rows).to_have_count(4)
+    maxrow = page.locator("tr[data-user=max]")
+    maxrow.get_by_test_id("user-toggle").click()
+    expect(maxrow).to_contain_text("DISABLED")
+    expect(page.locator("tr[data-user=ada]").get_by_test_id("user-toggle")).to_be_disabled()
+    shot(page, "users")
+    refused = page.request.post(
+        base + "/api/login", data={"username": "max", "password": "max-shift-2"}
+    )
+    assert refused.status == 401  # disabled
+    maxrow.get_by_test_id("user-toggle").click()
+    expect(maxrow).to_contain_text("enabled")
+    page.get_by_test_id("reset-name").select_option("max")
+    page.get_by_test_id("reset-submit").click()  # no password given: one is made, shown once
+    msg = page.get_by_test_id("users-msg")
+    expect(msg).to_contain_text("new password for max")
+    made = re.search(r"max: (\S+) \(shown once\)", msg.inner_text()).group(1)
+    page.context.close()
+    other = browser.new_context()
+    ok = other.request.post(base + "/api/login", data={"username": "max", "password": made})
+    assert ok.status == 200 and ok.json()["role"] == "operator"
+    other.close()
+    page = log_in(browser, base, "erik")
+    assert page.goto(base + "/users").status == 403  # an engineer neither
+    page.goto(base + "/audit")
+    log = page.get_by_test_id("audit-list")
+    for action in ("user_add", "user_disable", "user_enable", "user_password_reset"):
+        expect(log).to_contain_text(action)
+    assert made not in log.inner_text()
     page.context.close()

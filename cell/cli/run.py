@@ -135,6 +135,7 @@ async def _start_hmi(
         # until the controller offers its own: the unlock goes to the robot (engineers only,
         # refused before 5 s and without a reason, audited; cell.hmi.api)
         unlock=None if cell.robot is None else cell.robot.unlock_protective_stop,
+        recipes=cell.book,
     )
     await hmi.start()
     return hmi, reader

@@ -12,7 +12,7 @@ from aiohttp import web
 from cell.hmi.alarms import history
 from cell.hmi.server import PUBLIC, SESSION_KEY, needs, refuse
 from cell.hmi.sessions import COOKIE
-from cell.hmi.users import RIGHTS, Right, UserError
+from cell.hmi.users import RIGHTS, Right
 from cell.hmi.view import COMMAND_NAMES, allowed_commands
 from cell.status import AlarmCode
 
@@ -277,24 +277,6 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
             {"ok": True, "entries": hmi.audit.read(last, q.get("search", "")[:100])}
         )
 
-    @needs(Right.USERS)
-    async def users(request: web.Request) -> web.StreamResponse:
-        listed = [{"name": u.name, "role": u.role.value} for u in hmi.users.users().values()]
-        return web.json_response({"ok": True, "users": listed})
-
-    @needs(Right.USERS)
-    async def add_user(request: web.Request) -> web.StreamResponse:
-        body = await hmi.json_body(request)
-        if isinstance(body, web.Response):
-            return body
-        name, role = str(body.get("name", "")), str(body.get("role", ""))
-        try:
-            user = hmi.users.add(name, role, str(body.get("password", "")))
-        except UserError as exc:
-            return refuse(400, str(exc))
-        audit(request, "user_add", name=user.name, new_role=user.role.value)
-        return web.json_response({"ok": True, "name": user.name, "role": user.role.value})
-
     app.router.add_post("/api/login", login)
     app.router.add_post("/api/logout", logout)
     app.router.add_get("/api/session", session)
@@ -311,8 +293,6 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
     app.router.add_get("/api/parts/{id:\\d+}", part)
     app.router.add_get("/api/parts/{id:\\d+}/captures/{capture:\\d+}/{kind}", image)
     app.router.add_get("/api/audit", audit_log)
-    app.router.add_get("/api/users", users)
-    app.router.add_post("/api/users", add_user)
 
 
 def _dumps(value: Any) -> str:

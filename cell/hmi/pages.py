@@ -56,6 +56,10 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
     async def audit(request: web.Request) -> web.StreamResponse:
         return _page("audit.html")
 
+    @needs(Right.USERS, page=True)
+    async def users(request: web.Request) -> web.StreamResponse:
+        return _page("users.html")
+
     app.router.add_get("/static/{name}", asset)
     app.router.add_get("/login", login)
     app.router.add_get("/", overview)
@@ -63,3 +67,4 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
     app.router.add_get("/results", results)
     app.router.add_get("/results/{id:\\d+}", part)
     app.router.add_get("/audit", audit)
+    app.router.add_get("/users", users)

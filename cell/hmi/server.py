@@ -16,11 +16,13 @@ from aiohttp import web
 
 from cell.controller import CellController
 from cell.hmi.audit import AuditLog
+from cell.hmi.drawing import OutlineCache
 from cell.hmi.live import LiveHub
 from cell.hmi.results import Results
 from cell.hmi.sessions import COOKIE, CSRF_HEADER, Session, Sessions
 from cell.hmi.users import RIGHTS, Right, UserStore
 from cell.hmi.view import DeviceInfo, build_view
+from cell.recipe.book import RecipeBook
 from cell.results.store import ResultStore
 
 STATIC = Path(__file__).with_name("static")
@@ -63,6 +65,7 @@ class HmiServer:
         clock: Callable[[], float] = time.time,
         max_body: int = MAX_BODY,
         unlock: Callable[[], Awaitable[None]] | None = None,
+        recipes: RecipeBook | None = None,
     ) -> None:
         self.controller = controller
         self.status = controller.status
@@ -73,6 +76,9 @@ class HmiServer:
         self.audit = AuditLog.in_data_dir(self.data_dir, clock)
         self.sessions = sessions or Sessions()
         self.results = Results(store, self.status.history)
+        # The cell's recipes: the part drawings come from their meshes (None: a plain frame)
+        self.recipes = recipes
+        self.drawings = OutlineCache()
         self.hub = LiveHub(self.view)
         self.host, self.port = host, port
         self.max_body = max_body
@@ -119,14 +125,13 @@ class HmiServer:
 
     # ------------------------------------------------------------------ app and middleware
     def _build_app(self) -> web.Application:
-        from cell.hmi import api, pages
+        from cell.hmi import api, drawing_api, pages, users_api
 
         app = web.Application(client_max_size=self.max_body, middlewares=[self._guard])
         pages.add_routes(app, self)
         api.add_routes(app, self)
-        from cell.hmi.authoring import add_routes as add_authoring  # engineers' recipe pages
-
-        add_authoring(app, self)
+        users_api.add_routes(app, self)
+        drawing_api.add_routes(app, self)
         return app
 
     @web.middleware

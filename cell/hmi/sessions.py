@@ -68,6 +68,13 @@ class Sessions:
         if token:
             self._by_token.pop(token, None)
 
+    def end_user(self, user: str) -> int:
+        """End every session of a user (disabled, or a new password); returns how many."""
+        ended = [t for t, s in self._by_token.items() if s.user == user]
+        for t in ended:
+            del self._by_token[t]
+        return len(ended)
+
     def _expire(self, now: float) -> None:
         for t, s in list(self._by_token.items()):
             if now - s.seen_at > self.idle_s or now - s.created_at > self.max_s:

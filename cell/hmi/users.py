@@ -4,6 +4,7 @@ them on every request, the page only hides what a role cannot do."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import hmac
@@ -27,7 +28,7 @@ class Right(StrEnum):
     ACKNOWLEDGE = "acknowledge"  # alarms
     AUDIT = "audit"  # read the audit log
     UNLOCK = "unlock"  # robot protective-stop unlock
-    USERS = "users"  # list and add users
+    USERS = "users"  # list, add, disable/enable users and reset their passwords
 
 
 _OPERATOR = frozenset({Right.VIEW, Right.COMMAND, Right.ACKNOWLEDGE})
@@ -53,6 +54,7 @@ class User:
     name: str
     role: Role
     hash: str  # scrypt$n$r$p$salt_hex$key_hex
+    disabled: bool = False  # a disabled user cannot log in (kept, so the audit log's names stay)
 
     def can(self, right: Right) -> bool:
         return right in RIGHTS[self.role]
@@ -82,6 +84,13 @@ def check_password(password: str, stored: str) -> bool:
     return hmac.compare_digest(got, bytes.fromhex(key))
 
 
+def _check_password(password: str) -> None:
+    if len(password) < MIN_PASSWORD:
+        raise UserError(f"the password needs at least {MIN_PASSWORD} characters")
+    if len(password) > 256:
+        raise UserError("the password may have at most 256 characters")
+
+
 @functools.cache
 def _dummy_hash() -> str:
     """A hash to check against when the name is unknown, so a wrong name costs as long as a
@@ -90,7 +99,7 @@ def _dummy_hash() -> str:
 
 
 class UserStore:
-    """``DATA/users.json``: ``{"users": [{"name", "role", "hash"}]}``."""
+    """``DATA/users.json``: ``{"users": [{"name", "role", "hash", "disabled"}]}``."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
@@ -107,7 +116,8 @@ class UserStore:
             return {}
         raw = json.loads(self.path.read_text())
         return {
-            u["name"]: User(u["name"], Role(u["role"]), u["hash"]) for u in raw.get("users", [])
+            u["name"]: User(u["name"], Role(u["role"]), u["hash"], bool(u.get("disabled", False)))
+            for u in raw.get("users", [])
         }
 
     def get(self, name: str) -> User | None:
@@ -120,8 +130,7 @@ class UserStore:
             role = Role(role)
         except ValueError:
             raise UserError(f"role {role!r} is not one of {', '.join(Role)}") from None
-        if len(password) < MIN_PASSWORD:
-            raise UserError(f"the password needs at least {MIN_PASSWORD} characters")
+        _check_password(password)
         users = self.users()
         if name in users and not replace:
             raise UserError(f"user {name!r} exists already")
@@ -130,9 +139,38 @@ class UserStore:
         return users[name]
 
     def authenticate(self, name: str, password: str) -> User | None:
+        """The user, if the password is right and the user is not disabled (a disabled user's
+        check costs the same, so it tells nothing by timing either)."""
         user = self.get(name)
         ok = check_password(password, user.hash if user else _dummy_hash())
-        return user if ok and user is not None else None
+        return user if ok and user is not None and not user.disabled else None
+
+    def set_enabled(self, name: str, enabled: bool) -> User:
+        """Enable or disable a user. The last enabled admin cannot be disabled (nobody could
+        manage users any more)."""
+        users = self._existing(name)
+        user = users[name]
+        if not enabled and user.role is Role.ADMIN and not user.disabled:
+            admins = [u for u in users.values() if u.role is Role.ADMIN and not u.disabled]
+            if len(admins) <= 1:
+                raise UserError(f"{name!r} is the last enabled admin: add another admin first")
+        users[name] = dataclasses.replace(user, disabled=not enabled)
+        self._write(users)
+        return users[name]
+
+    def set_password(self, name: str, password: str) -> User:
+        """A new password for a user (an admin's reset)."""
+        users = self._existing(name)
+        _check_password(password)
+        users[name] = dataclasses.replace(users[name], hash=hash_password(password))
+        self._write(users)
+        return users[name]
+
+    def _existing(self, name: str) -> dict[str, User]:
+        users = self.users()
+        if name not in users:
+            raise UserError(f"no user {name!r}")
+        return users
 
     def ensure_first_admin(self) -> str | None:
         """On first start (no users file): create ``admin`` with a random password and return
@@ -147,7 +185,8 @@ class UserStore:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         body = {
             "users": [
-                {"name": u.name, "role": u.role.value, "hash": u.hash} for u in users.values()
+                {"name": u.name, "role": u.role.value, "hash": u.hash, "disabled": u.disabled}
+                for u in users.values()
             ]
         }
         tmp = self.path.with_name(self.path.name + ".tmp")

@@ -196,7 +196,8 @@ class AlarmJournal:
         does not matter), in ``state``, raised within [``since``, ``until``], with ``code``."""
         if state is not None and state not in STATES:
             raise ValueError(f"state must be one of {', '.join(STATES)}")
-        where, args = [], []
+        where: list[str] = []
+        args: list[Any] = []
         if text:
             where.append(
                 "(instr(lower(name), ?) OR instr(lower(text), ?) "

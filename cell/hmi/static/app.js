@@ -80,6 +80,7 @@ async function header(page) {
   session = r.data;
   $("who").textContent = `${session.user} (${session.role})`;
   if (session.rights.includes("audit")) $("nav-audit").hidden = false;
+  if (session.rights.includes("users")) $("nav-users").hidden = false;
   for (const a of document.querySelectorAll("header nav a")) {
     if (a.dataset.nav === page) a.classList.add("here");
   }
@@ -147,7 +148,10 @@ async function lastPart(view) {
   const caps = $("last-captures");
   caps.replaceChildren();
   $("last-more").textContent = "";
+  const drawing = $("last-drawing");
+  drawing.hidden = !last;
   if (!last) return;
+  drawing.src = `/api/parts/last/drawing.svg?k=${encodeURIComponent(key)}`;
   const r = await api("/api/parts/last");
   const stored = r.data.stored;
   if (!stored) { $("last-more").textContent = "no stored captures for this part"; return; }
@@ -184,6 +188,8 @@ const HINTS = {
   COMPLETE: "Complete: Reset for the next run.",
 };
 
+const IL_WORDS = { estop: ["OK", "TRIPPED"], door: ["CLOSED", "OPEN"] };
+
 function overview(view) {
   banner(view);
   const st = $("state");
@@ -201,9 +207,19 @@ function overview(view) {
   if (ps) $("pstop-since").textContent = `since ${fmtClock(ps.raised_at)}`;
   $("robot-unlock").disabled = !(session && session.rights.includes("unlock"));
   for (const [name, il] of Object.entries(view.interlocks)) {
+    // the PLC's input now; "not available" without a reading (never shown as OK)
     const t = $("il-" + name);
-    t.replaceChildren(il.tripped ? el("span", { class: "bad", text: name === "door" ? "OPEN (latched)" : "TRIPPED (latched)" }) : el("span", { text: "ok" }));
+    const words = IL_WORDS[name];
+    const shown = [!il.available ? el("span", { class: "warn", text: "NOT AVAILABLE" })
+      : il.ok ? el("span", { text: words[0] }) : el("span", { class: "bad", text: words[1] })];
+    if (il.latched) shown.push(el("span", { class: "tag", text: "alarm latched" }));
+    t.replaceChildren(...shown);
+    t.dataset.state = !il.available ? "unavailable" : il.ok ? "ok" : "tripped";
+    t.title = il.source;
   }
+  const rc = view.recipe;
+  $("recipe").textContent = !rc ? "none asked yet"
+    : rc.name === null ? `${rc.id} (not in this cell's book)` : `${rc.id} ${rc.name} v${rc.version}`;
   for (const [name, link] of Object.entries(view.links)) linkText($("link-" + name), link);
   const p = view.production;
   $("counter-processed").textContent = p.processed;
@@ -233,17 +249,24 @@ function initOverview() {
 }
 
 // ---------------------------------------------------------------- alarms page
+const STATE_WORDS = { active_unack: "active, unacknowledged", active_ack: "active, acknowledged",
+  cleared_unack: "cleared, unacknowledged", cleared_ack: "closed" };
+
 async function alarmHistory() {
-  const q = new URLSearchParams(new FormData($("alarm-search")));
+  const f = new FormData($("alarm-search"));
+  const q = new URLSearchParams();
+  for (const k of ["search", "state"]) if (f.get(k)) q.set(k, f.get(k));
+  for (const k of ["since", "until"]) if (f.get(k)) q.set(k, String(new Date(f.get(k)).getTime() / 1000));
   const r = await api("/api/alarms/history?" + q);
   const body = $("alarm-history");
   body.replaceChildren();
-  for (const a of r.data.alarms) {
-    body.append(el("tr", { class: `p${a.priority}` },
+  for (const a of r.data.alarms || []) {
+    const cleared = a.cleared_at ? `${fmtTime(a.cleared_at)}${a.cleared_by === "restart" ? " (controller restarted)" : ""}` : "";
+    body.append(el("tr", { class: `p${a.priority} ${a.state}`, "data-testid": "history-row", "data-alarm": a.name },
       el("td", { text: a.priority_name }), el("td", { text: a.name }), el("td", { text: a.text }),
-      el("td", { text: fmtTime(a.raised_at) }),
+      el("td", { text: STATE_WORDS[a.state] }), el("td", { text: fmtTime(a.raised_at) }),
       el("td", { text: a.acknowledged_at ? `${a.acknowledged_by} ${fmtTime(a.acknowledged_at)}` : "" }),
-      el("td", { text: fmtTime(a.cleared_at) })));
+      el("td", { text: cleared })));
   }
 }
 
@@ -303,21 +326,12 @@ async function initPart() {
     info.append(el("span", { text: k }), el("span", { class: "v", text: val }));
   }
   for (const c of r.data.captures) $("part-captures").append(captureFigure(p.id, c));
-  const svg = $("drawing");
-  const ns = "http://www.w3.org/2000/svg";
-  const part = document.createElementNS(ns, "rect");
-  for (const [k, val] of Object.entries({ x: -50, y: -50, width: 100, height: 100, class: "part" })) part.setAttribute(k, val);
-  svg.append(part);
+  $("drawing").src = `/api/parts/${p.id}/drawing.svg`;
   const tbody = $("part-defects");
   r.data.defects.forEach((d, i) => {
     tbody.append(el("tr", {}, el("td", { text: String(i + 1) }), el("td", { text: String(d.capture_id ?? "-") }),
       el("td", { text: d.polarity || "" }), el("td", { text: String(d.area_px ?? "") }),
       el("td", { text: d.x_mm === null ? "not placed" : `${fmtNum(d.x_mm, 1)}, ${fmtNum(d.y_mm, 1)}, ${fmtNum(d.z_mm, 1)}` })));
-    if (d.x_mm !== null && d.merged_into === null) {
-      const c = document.createElementNS(ns, "circle");
-      for (const [k, val] of Object.entries({ cx: d.x_mm, cy: -d.y_mm, r: 3, class: "d" })) c.setAttribute(k, val);
-      svg.append(c);
-    }
   });
 }
 
@@ -340,6 +354,53 @@ function initAudit() {
   live(banner);
 }
 
+// ---------------------------------------------------------------- users page (admins)
+async function users() {
+  const r = await api("/api/users");
+  const body = $("users");
+  body.replaceChildren();
+  const names = $("reset-name");
+  const chosen = names.value;
+  names.replaceChildren();
+  for (const u of r.data.users || []) {
+    const toggle = el("button", { type: "button", "data-testid": "user-toggle", text: u.disabled ? "Enable" : "Disable" });
+    toggle.disabled = u.name === session.user;
+    toggle.onclick = async () => {
+      const a = await api(`/api/users/${encodeURIComponent(u.name)}/enabled`, { enabled: u.disabled });
+      say("users-msg", a.ok ? `${u.name} ${a.data.disabled ? "disabled" : "enabled"}` : a.data.error, !a.ok);
+      users();
+    };
+    body.append(el("tr", { "data-testid": "user-row", "data-user": u.name, "data-disabled": String(u.disabled) },
+      el("td", { text: u.name }), el("td", { text: u.role }),
+      el("td", {}, u.disabled ? el("span", { class: "warn", text: "DISABLED" }) : el("span", { text: "enabled" })),
+      el("td", {}, toggle), el("td", {})));
+    names.append(el("option", { value: u.name, text: u.name }));
+  }
+  if (chosen) names.value = chosen;
+}
+
+function initUsers() {
+  $("user-add").onsubmit = async (e) => {
+    e.preventDefault();
+    const f = new FormData(e.target);
+    const r = await api("/api/users", { name: f.get("name"), role: f.get("role"), password: f.get("password") });
+    say("users-msg", r.ok ? `${r.data.name} added (${r.data.role})` : r.data.error, !r.ok);
+    if (r.ok) e.target.reset();
+    users();
+  };
+  $("user-reset").onsubmit = async (e) => {
+    e.preventDefault();
+    const f = new FormData(e.target);
+    const body = f.get("password") ? { password: f.get("password") } : {};
+    const r = await api(`/api/users/${encodeURIComponent(f.get("name"))}/password`, body);
+    say("users-msg", !r.ok ? r.data.error : r.data.password ? `new password for ${r.data.name}: ${r.data.password} (shown once)`
+      : `password of ${r.data.name} reset`, !r.ok);
+    e.target.querySelector("input").value = "";
+  };
+  users();
+  live(banner);
+}
+
 // ---------------------------------------------------------------- login
 function initLogin() {
   $("login-form").onsubmit = async (e) => {
@@ -354,5 +415,5 @@ document.addEventListener("DOMContentLoaded", async () => {
   const page = document.body.dataset.page;
   if (page === "login") { initLogin(); return; }
   await header(page);
-  ({ overview: initOverview, alarms: initAlarms, results: initResults, part: initPart, audit: initAudit })[page]();
+  ({ overview: initOverview, alarms: initAlarms, results: initResults, part: initPart, audit: initAudit, users: initUsers })[page]();
 });
