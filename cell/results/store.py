@@ -476,7 +476,19 @@ class _Transaction:
             raise
 
     def __exit__(self, exc_type: object, *_: object) -> None:
+        # SQLite may have rolled back already (SQLITE_FULL, SQLITE_BUSY): a ROLLBACK then would
+        # hide the real error behind 'no transaction is active'; a failed COMMIT must not leave
+        # the transaction open, or every later BEGIN fails (found by the fault matrix).
         try:
-            self.db.execute("ROLLBACK" if exc_type else "COMMIT")
+            if exc_type is not None:
+                if self.db.in_transaction:
+                    self.db.execute("ROLLBACK")
+                return
+            try:
+                self.db.execute("COMMIT")
+            except BaseException:
+                if self.db.in_transaction:
+                    self.db.execute("ROLLBACK")
+                raise
         finally:
             self.lock.release()
