@@ -161,8 +161,11 @@ async def test_counters_last_result_and_a_part_event(tmp_path):
         await settle(ctl)
         await run_part(plc, ctl, serial=41)
         await asyncio.sleep(0.05)
-        assert await n("PackML.Admin.ProdProcessedCount").read_value() == 1
-        assert await n("PackML.Admin.ProdDefectiveCount").read_value() == 1
+        # OPC 30050's PackMLCountDataType arrays (the model tests read them by browse path).
+        [processed] = await n("PackML.Admin.ProdProcessedCount").read_value()
+        assert (processed.Count, processed.AccCount) == (1, 1)
+        defective = await n("PackML.Admin.ProdDefectiveCount").read_value()
+        assert [(d.Name, d.Count) for d in defective] == [("NOK", 1), ("INCOMPLETE", 0)]
         assert await n("PackML.Admin.ProdGoodCount").read_value() == 0
         assert await n("PackML.Admin.CycleTimeLast").read_value() >= 0.0
         assert await n("PackML.LastResult.Serial").read_value() == 41

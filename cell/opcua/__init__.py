@@ -7,8 +7,14 @@ Its own package: it talks to the cell only through
 nothing.
 
 - :mod:`cell.opcua.server`: the asyncua server, the address space and its publishing.
+- :mod:`cell.opcua.spec`: OPC 30050's NodeSet2 (shipped in ``nodesets/``), its states and
+  transitions, the PackMLBaseObjectType instance.
+- :mod:`cell.opcua.state_machine`: the Part 16 state machines and their transition events.
+- :mod:`cell.opcua.methods`: the commands and SetUnitMode/SetMachSpeed/SetParameter/SetProduct.
+- :mod:`cell.opcua.admin`: the Admin times, counts and alarm records.
 - :mod:`cell.opcua.packml_model`: the PackML names, commands and transitions it serves.
-- :mod:`cell.opcua.conditions`: the store's alarms as OPC UA conditions and their events.
+- :mod:`cell.opcua.conditions`: the store's alarms as Part 9 condition instances (Acknowledge,
+  Confirm, AddComment, shelving, ConditionRefresh) and their events.
 - :mod:`cell.opcua.auth`: who may call methods (the HMI's user store and roles).
 - :mod:`cell.opcua.certs`: the self-signed certificate of the secure endpoint.
 - :mod:`cell.opcua.bench`: how fast a state change reaches a subscribed client.

@@ -18,6 +18,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import time
+from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, cast
@@ -26,31 +28,29 @@ from asyncua import Node, Server, ua
 from asyncua.server.event_generator import EventGenerator
 
 from cell.controller import CellController
-from cell.hmi.alarms import priority_of
 from cell.hmi.view import production
-from cell.opcua import auth
+from cell.opcua import admin, auth, spec
 from cell.opcua.certs import ClientTrust, ensure_certificate
-from cell.opcua.conditions import SEVERITY, Condition, condition_event, follow_alarms
+from cell.opcua.conditions import Conditions
+from cell.opcua.methods import Methods
 from cell.opcua.packml_model import (
-    COMMANDS,
     UNIT_MODE_PRODUCTION,
     commands_in,
     state_name,
     transitions_from,
 )
-from cell.packml import Command, State
+from cell.opcua.spec import node_id
+from cell.opcua.state_machine import StateMachines
+from cell.packml import State
 from cell.status import AlarmCode, PartResult, StatusSnapshot
 
 log = logging.getLogger(__name__)
 
 NAMESPACE = "urn:inspection-cell:packml"
 PATH = "/inspection-cell/"
+TICK_S = 1.0  # the Admin times and timed shelves advance this often without a change
 
 V = ua.VariantType
-
-
-def _bad(code: int) -> ua.StatusCode:
-    return ua.StatusCode(ua.UInt32(code))
 
 
 class OpcUaServer:
@@ -72,6 +72,7 @@ class OpcUaServer:
         rights: auth.Rights | None = None,
         cert_dir: Path | None = None,
         audit: auth.Audit | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.controller = controller
         self.status = controller.status
@@ -84,18 +85,30 @@ class OpcUaServer:
         self._server = Server(user_manager=auth.CellUserManager(authenticator, audit))  # type: ignore[arg-type]
         self._vars: dict[str, tuple[Node, V]] = {}
         self._published: dict[str, Any] = {}
-        self._conditions: dict[AlarmCode, Condition] = {}
-        self._by_node: dict[ua.NodeId, Condition] = {}
+        self._methods = Methods(controller, self._refusal, self._record)
+        self._conditions = Conditions(
+            self._server,
+            self.status,
+            self._refusal,
+            self._record,
+            lambda: getattr(auth.current_user(), "name", None) or "",
+            auth.ACKNOWLEDGE,
+            clock,
+        )
+        self._machines: StateMachines | None = None
+        self._state_clock = admin.StateClock(self.status.snapshot().state, clock)
+        self._states: list[State] = []  # every state since the last publish, in order
+        self._alarm_records = admin.AlarmRecords()
         self._latest: StatusSnapshot | None = None
         self._wake = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
         self._unsubscribe: Any = None
         self._results_seen = 0
         self._result_events: EventGenerator | None = None
-        self._refresh_marks: list[EventGenerator] = []
         self._links_node: Node | None = None
         self.url = ""
         self.idx = 0
+        self.pidx = 0
 
     @classmethod
     def for_cell(
@@ -175,31 +188,88 @@ class OpcUaServer:
 
     # ------------------------------------------------------------------ address space
     def nid(self, path: str) -> ua.NodeId:
-        return ua.NodeId(ua.String(path), ua.Int16(self.idx))
+        return node_id(ua.String(path), ua.Int16(self.idx))
 
-    async def _var(self, parent: Node, path: str, value: Any, vt: V) -> Node:
+    async def _var(
+        self,
+        parent: Node,
+        path: str,
+        value: Any,
+        vt: V,
+        ns: int | None = None,
+        datatype: int | None = None,
+        rank: int = -1,
+    ) -> Node:
+        """A variable at ``path`` (its node id); ``ns``: the browse name's namespace (default
+        the cell's); ``datatype``: a PackML structure's numeric id; ``rank``: 1 or 2 for arrays."""
         name = path.rsplit(".", 1)[-1]
         node = await parent.add_variable(
-            self.nid(path), ua.QualifiedName(name, self.idx), ua.Variant(value, vt)
+            self.nid(path),
+            ua.QualifiedName(name, self.idx if ns is None else ns),
+            ua.Variant(value, vt),
+            datatype=None if datatype is None else node_id(datatype, self.pidx),
         )
+        if rank > 0:
+            await node.write_value_rank(ua.ValueRank(rank))
         self._vars[path] = (node, vt)
         self._published[path] = value
         return node
 
+    async def _adopt(self, path: str, value: Any, vt: V) -> None:
+        """A variable the spec's type created: publish through it."""
+        node = self._server.get_node(self.nid(path))
+        self._vars[path] = (node, vt)
+        self._published.pop(path, None)
+        await self._set(path, value)
+
     async def _build(self) -> None:
         s, idx = self._server, self.idx
-        packml = await s.nodes.objects.add_object(
-            self.nid("PackML"), ua.QualifiedName("PackML", idx)
+        value: Any  # the loops below publish values of every type
+        self.pidx = pidx = await spec.load(s)
+        self.model = spec.read_model()
+        self._machines = StateMachines(s, self.model, pidx)
+        packml = await spec.instantiate_packml(
+            s, pidx, self.nid("PackML"), ua.QualifiedName("PackML", idx)
         )
         self.packml_node = packml
-        status = await packml.add_object(self.nid("PackML.Status"), ua.QualifiedName("Status", idx))
+        status = s.get_node(self.nid("PackML.Status"))
+        admin_node = s.get_node(self.nid("PackML.Admin"))
+        # The spec's own variables (PackML namespace browse names).
+        # The optional properties: TagID (the cell's name), PackMLVersion (the type's value).
+        version = await s.get_node(node_id(221, pidx)).read_value()  # PackMLBaseObjectType's
+        for name, value in (("TagID", self._cell_name), ("PackMLVersion", version)):
+            await packml.add_property(
+                self.nid(f"PackML.{name}"),
+                ua.QualifiedName(name, pidx),
+                ua.Variant(value, V.String),
+            )
+        await self._adopt("PackML.Status.UnitModeCurrent", UNIT_MODE_PRODUCTION, V.Int32)
+        await self._adopt(
+            "PackML.Status.UnitSupportedModes", node_id(spec.MODE_ENUM, pidx), V.NodeId
+        )
+        for path, value, vt in (
+            ("PackML.Status.MachSpeed", 0.0, V.Float),
+            ("PackML.Status.CurMachSpeed", 0.0, V.Float),
+            ("PackML.Status.EquipmentBlocked", False, V.Boolean),
+            ("PackML.Status.EquipmentStarved", False, V.Boolean),
+        ):
+            await self._adopt(path, value, vt)
+        x = V.ExtensionObject
+        await self._var(status, "PackML.Status.Product", [], x, pidx, spec.PRODUCT_DT, 1)
+        for name, value in self._state_clock.figures().items():
+            rank = -1 if isinstance(value, int) else 2 if isinstance(value[0], list) else 1
+            await self._var(admin_node, f"PackML.Admin.{name}", value, V.Int32, pidx, rank=rank)
+        for name in ("ProdProcessedCount", "ProdDefectiveCount", "ProdConsumedCount"):
+            await self._var(admin_node, f"PackML.Admin.{name}", [], x, pidx, spec.COUNT_DT, 1)
+        none = admin.alarm_record(None, None)
+        await self._var(admin_node, "PackML.Admin.StopReason", none, x, pidx, spec.ALARM_DT)
+        await self._var(admin_node, "PackML.Admin.Alarm", [], x, pidx, spec.ALARM_DT, 1)
+        await self._var(admin_node, "PackML.Admin.AlarmExtent", len(AlarmCode), V.Int32, pidx)
+        # The cell's own figures beside them (the cell's namespace).
         for path, value, vt in (
             ("PackML.Status.StateCurrent", 0, V.Int32),
             ("PackML.Status.StateCurrentName", "", V.String),
-            ("PackML.Status.UnitModeCurrent", UNIT_MODE_PRODUCTION, V.Int32),
-            ("PackML.Status.UnitModeCurrentName", "Production", V.String),
-            ("PackML.Status.MachSpeed", 0.0, V.Float),
-            ("PackML.Status.CurMachSpeed", 0.0, V.Float),
+            ("PackML.Status.UnitModeCurrentName", "Produce", V.String),
             ("PackML.Status.RecipeId", 0, V.Int32),
             ("PackML.Status.RecipeVersion", "", V.String),
             ("PackML.Status.CyclePhase", "", V.String),
@@ -211,10 +281,7 @@ class OpcUaServer:
         self._links_node = await status.add_object(
             self.nid("PackML.Status.Links"), ua.QualifiedName("Links", idx)
         )
-        admin = await packml.add_object(self.nid("PackML.Admin"), ua.QualifiedName("Admin", idx))
         for path, value, vt in (
-            ("PackML.Admin.ProdProcessedCount", 0, V.Int32),
-            ("PackML.Admin.ProdDefectiveCount", 0, V.Int32),
             ("PackML.Admin.ProdGoodCount", 0, V.Int32),
             ("PackML.Admin.ProdNokCount", 0, V.Int32),
             ("PackML.Admin.ProdIncompleteCount", 0, V.Int32),
@@ -223,7 +290,7 @@ class OpcUaServer:
             ("PackML.Admin.CycleTimeMean", 0.0, V.Double),
             ("PackML.Admin.CycleTimeP95", 0.0, V.Double),
         ):
-            await self._var(admin, path, value, vt)
+            await self._var(admin_node, path, value, vt)
         await self._var(
             packml,
             "PackML.AvailableStates",
@@ -241,17 +308,13 @@ class OpcUaServer:
             ("PackML.LastResult.DefectCount", 0, V.Int32),
             ("PackML.LastResult.Reason", "", V.String),
             ("PackML.LastResult.RecipeId", 0, V.Int32),
+            ("PackML.LastResult.RecipeVersion", "", V.String),
             ("PackML.LastResult.CycleTime", 0.0, V.Double),
         ):
             await self._var(last, path, value, vt)
-        for name, command in COMMANDS.items():
-            await packml.add_method(
-                self.nid(f"PackML.{name}"),
-                ua.QualifiedName(name, idx),
-                self._command_method(command),
-                [],
-                [],
-            )
+        await self._methods.add(s, packml, self.idx, pidx)
+        await self._machines.build(packml, "PackML")
+        await self._machines.follow([self.status.snapshot().state])
         # One event per part.
         etype = await s.create_custom_event_type(
             idx,
@@ -268,95 +331,23 @@ class OpcUaServer:
         )
         self.part_event_type = etype
         self._result_events = await s.get_event_generator(etype, packml.nodeid)
-        # Alarms: one condition per alarm code, events of AlarmConditionType from PackML.
+        # Alarms: an AlarmConditionType instance per alarm code, its events from PackML.
         alarms = await packml.add_folder(self.nid("PackML.Alarms"), ua.QualifiedName("Alarms", idx))
-        first = True
+        await self._conditions.build(alarms, packml, "PackML.Alarms")
         for code in AlarmCode:
+            cnode = self._conditions.by_code[code].node
             path = f"PackML.Alarms.{code.name}"
-            node = await alarms.add_object(self.nid(path), ua.QualifiedName(code.name, idx))
-            await self._var(node, f"{path}.Code", int(code), V.Int32)
-            await self._var(node, f"{path}.Active", False, V.Boolean)
-            await self._var(node, f"{path}.Acked", True, V.Boolean)
-            await self._var(node, f"{path}.Text", "", V.String)
-            gen = EventGenerator(s.iserver.isession)
-            await gen.init(ua.ObjectIds.AlarmConditionType, packml, add_generates_event=first)
-            first = False
-            ev = gen.event
-            ev.NodeId = node.nodeid  # the ConditionId
-            ev.SourceNode = packml.nodeid
-            ev.SourceName = "PackML"
-            ev.ConditionName = code.name
-            ev.Severity = SEVERITY[priority_of(code)]
-            ev.EnabledState = ua.LocalizedText("Enabled")
-            setattr(ev, "EnabledState/Id", True)
-            cond = Condition(code, node, gen, acked=True)
-            self._conditions[code] = cond
-            self._by_node[node.nodeid] = cond
-        s.link_method(s.get_node(ua.ObjectIds.AcknowledgeableConditionType_Acknowledge), self._ack)
-        for mark_type in (ua.ObjectIds.RefreshStartEventType, ua.ObjectIds.RefreshEndEventType):
-            mark = EventGenerator(s.iserver.isession)
-            await mark.init(mark_type, ua.ObjectIds.Server, add_generates_event=False)
-            self._refresh_marks.append(mark)
-        for method in (
-            ua.ObjectIds.ConditionType_ConditionRefresh,
-            ua.ObjectIds.ConditionType_ConditionRefresh2,
-        ):
-            s.link_method(s.get_node(method), self._refresh)
+            await self._var(cnode, f"{path}.Code", int(code), V.Int32)
+            await self._var(cnode, f"{path}.Active", False, V.Boolean)
+            await self._var(cnode, f"{path}.Acked", True, V.Boolean)
+            await self._var(cnode, f"{path}.Text", "", V.String)
 
     # ------------------------------------------------------------------ methods
     def _refusal(self, right: str) -> ua.StatusCode | None:
         user = auth.current_user()
-        if not isinstance(user, auth.CellUser):
-            return _bad(ua.StatusCodes.BadUserAccessDenied)
-        if right not in self._rights(user.cell_role):
-            return _bad(ua.StatusCodes.BadUserAccessDenied)
+        if not isinstance(user, auth.CellUser) or right not in self._rights(user.cell_role):
+            return ua.StatusCode(ua.UInt32(ua.StatusCodes.BadUserAccessDenied))
         return None
-
-    def _command_method(self, command: Command) -> Any:
-        async def call(parent: ua.NodeId, *args: ua.Variant) -> ua.StatusCode | list[ua.Variant]:
-            if args:
-                return _bad(ua.StatusCodes.BadTooManyArguments)
-            refused = self._refusal(auth.COMMAND)
-            if refused is not None:
-                return refused
-            state = self.controller.packml.state
-            name = command.name.lower()
-            if not self.controller.packml.accepts(command):
-                log.info("OPC UA %s refused in %s", command.name, state.name)
-                self._record("command_refused", command=name, state=state.name)
-                return _bad(ua.StatusCodes.BadInvalidState)
-            user = auth.current_user()
-            self.controller.request(command, f"OPC UA {getattr(user, 'name', '?')}")
-            self._record("command", command=name, state=state.name)
-            return []
-
-        return call
-
-    async def _ack(self, parent: ua.NodeId, *args: ua.Variant) -> ua.StatusCode | list[ua.Variant]:
-        if len(args) < 2:
-            return _bad(ua.StatusCodes.BadArgumentsMissing)
-        if len(args) > 2:
-            return _bad(ua.StatusCodes.BadTooManyArguments)
-        refused = self._refusal(auth.ACKNOWLEDGE)
-        if refused is not None:
-            return refused
-        cond = self._by_node.get(parent)
-        if cond is None:
-            return _bad(ua.StatusCodes.BadNodeIdInvalid)
-        event_id, comment = args[0].Value, args[1].Value
-        if not isinstance(event_id, bytes) or event_id not in cond.event_ids:
-            return _bad(ua.StatusCodes.BadEventIdUnknown)
-        if not self.status.has_alarm(cond.code):
-            return _bad(ua.StatusCodes.BadEventIdUnknown)
-        if cond.acked:
-            return _bad(ua.StatusCodes.BadConditionBranchAlreadyAcked)
-        user = auth.current_user()
-        ev = cond.events.event
-        ev.Comment = comment if isinstance(comment, ua.LocalizedText) else ua.LocalizedText("")
-        ev.ClientUserId = getattr(user, "name", None) or ""
-        self.status.acknowledge([cond.code])
-        self._record("acknowledge", alarm=cond.code.name, code=int(cond.code))
-        return []
 
     def _record(self, action: str, **fields: Any) -> None:
         user = auth.current_user()
@@ -367,44 +358,35 @@ class OpcUaServer:
         except OSError as exc:  # the command stands; the log says why it is not in the trail
             log.error("OPC UA audit: %s", exc)
 
-    async def _refresh(
-        self, parent: ua.NodeId, *args: ua.Variant
-    ) -> ua.StatusCode | list[ua.Variant]:
-        """ConditionRefresh(SubscriptionId) and ConditionRefresh2(SubscriptionId,
-        MonitoredItemId): RefreshStart, every retained condition's state as a fresh event (its
-        EventId acknowledges it), RefreshEnd, to that subscription only."""
-        if not args:
-            return _bad(ua.StatusCodes.BadArgumentsMissing)
-        if len(args) > 2:
-            return _bad(ua.StatusCodes.BadTooManyArguments)
-        sid = args[0].Value
-        subscriptions = self._server.iserver.subscription_service.subscriptions
-        if isinstance(sid, bool) or not isinstance(sid, int) or sid not in subscriptions:
-            return _bad(ua.StatusCodes.BadSubscriptionIdInvalid)
-        start, end = self._refresh_marks
-        await start.trigger(subscription_id=sid)
-        for cond in self._conditions.values():
-            if cond.active:
-                await condition_event(cond, cond.events.event.Message.Text or "", sid)
-        await end.trigger(subscription_id=sid)
-        return []
-
     # ------------------------------------------------------------------ publishing
     def _on_status(self, snap: StatusSnapshot) -> None:
+        """Inside the scan: keep the snapshot and each state it passes through (for the
+        transition events and the time in each state), and wake the publisher."""
         self._latest = snap
+        if not self._states or self._states[-1] is not snap.state:
+            self._states.append(snap.state)
+        self._state_clock.enter(snap.state)
         self._wake.set()
 
     async def _pump(self) -> None:
+        """Publish each change; once a second without one, the times and shelves that run."""
         while True:
-            await self._wake.wait()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._wake.wait(), TICK_S)
+            woke = self._wake.is_set()
             self._wake.clear()
-            snap = self._latest
-            if snap is None:
-                continue
             try:
-                await self._publish(snap)
+                if woke and self._latest is not None:
+                    await self._publish(self._latest)
+                else:
+                    await self._times()
+                    await self._conditions.tick()
             except Exception:  # never let one bad publish end the face
                 log.exception("OPC UA publish failed")
+
+    async def _times(self) -> None:
+        for name, value in self._state_clock.figures().items():
+            await self._set(f"PackML.Admin.{name}", value)
 
     async def _set(self, path: str, value: Any) -> None:
         if self._published.get(path) == value:
@@ -418,6 +400,10 @@ class OpcUaServer:
 
     async def _publish(self, snap: StatusSnapshot) -> None:
         st = snap.state
+        states, self._states = self._states, []
+        assert self._machines is not None
+        await self._machines.follow(states or [st])
+        await self._times()
         await self._set("PackML.Status.StateCurrent", int(st))
         await self._set("PackML.Status.StateCurrentName", state_name(st))
         await self._set("PackML.AvailableTransitions", transitions_from(st))
@@ -428,8 +414,8 @@ class OpcUaServer:
         await self._set("PackML.Status.StopReason", 0 if top is None else int(top.code))
         history = self.status.history
         figures = production(snap.counters, history)
-        await self._set("PackML.Admin.ProdProcessedCount", figures["processed"])
-        await self._set("PackML.Admin.ProdDefectiveCount", figures["defective"])
+        for name, value in admin.counts(figures, ua).items():
+            await self._set(f"PackML.Admin.{name}", value)
         await self._set("PackML.Admin.ProdGoodCount", figures["good"])
         await self._set("PackML.Admin.ProdNokCount", figures["nok"])
         await self._set("PackML.Admin.ProdIncompleteCount", figures["incomplete"])
@@ -437,6 +423,14 @@ class OpcUaServer:
         await self._set("PackML.Admin.PartsPerHour", per_hour)
         await self._set("PackML.Status.CurMachSpeed", per_hour / 60.0)
         await self._set("PackML.Status.MachSpeed", per_hour / 60.0)
+        await self._set(
+            "PackML.Status.EquipmentStarved",
+            st is State.EXECUTE and snap.cycle_phase == "wait_part",
+        )
+        await self._set("PackML.Status.EquipmentBlocked", snap.cycle_phase == "result_valid")
+        stop, records = self._alarm_records.update(snap)
+        await self._set("PackML.Admin.StopReason", stop)
+        await self._set("PackML.Admin.Alarm", records)
         for key, path in (
             ("cycle_last_s", "PackML.Admin.CycleTimeLast"),
             ("cycle_mean_s", "PackML.Admin.CycleTimeMean"),
@@ -446,8 +440,13 @@ class OpcUaServer:
         last = snap.last_result
         if last is not None:
             await self._set("PackML.Status.RecipeId", int(last.recipe_id))
-            version = last.details.get("recipe_version")
-            await self._set("PackML.Status.RecipeVersion", "" if version is None else str(version))
+            version = admin.recipe_version(last)
+            await self._set("PackML.Status.RecipeVersion", version)
+            await self._set("PackML.LastResult.RecipeVersion", version)
+            product = ua.PackMLProductDataType(  # type: ignore[attr-defined]
+                ProductID=int(last.recipe_id), ProcessVariables=[], Ingredients=[]
+            )
+            await self._set("PackML.Status.Product", [product])
             await self._set("PackML.LastResult.Serial", int(last.serial))
             await self._set("PackML.LastResult.Verdict", last.verdict.value)
             await self._set("PackML.LastResult.DefectCount", len(last.defects))
@@ -458,7 +457,7 @@ class OpcUaServer:
             await self._part_event(result)
         self._results_seen = len(history)
         await self._links(snap.links)
-        await follow_alarms(self._conditions, snap, self._set)
+        await self._conditions.follow(snap, self._set)
 
     async def _links(self, links: dict[str, bool]) -> None:
         """``Status/Links/<device>``: a Boolean per device the status store has a link report
