@@ -122,6 +122,9 @@ class WorkerLink:
         """Wait (bounded) until the killed process is gone: its sockets are closed then."""
         if self.process is None:
             return None
+        task = self._exit_task
+        if task is not None and task is not asyncio.current_task() and not task.done():
+            await task  # it reaps, then tells the callers how the worker ended
         end = time.monotonic() + timeout_s
         # a child's exit is no event this loop can wait on without a child watcher: poll it
         while self.process.poll() is None and time.monotonic() < end:  # noqa: ASYNC110

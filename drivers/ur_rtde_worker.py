@@ -44,6 +44,9 @@ STOPPED = "stopped"
 FAILED = "failed"  # ur-rtde raised
 
 BEAT_S = 0.2
+# where a finished move must be: a UR repeats to 0.03 mm; the twin lands on the target exactly
+ARRIVED_RAD = 2e-3
+ARRIVED_M = 2e-3
 REGISTERS_IN_USE = "already in use"  # ur-rtde's message when the controller still has our inputs
 
 
@@ -93,6 +96,27 @@ def _vector(values: Any) -> list[float]:
     if len(v) != 6 or not all(math.isfinite(x) for x in v):
         raise Fail(REFUSED, f"expected 6 finite numbers, got {values!r}")
     return v
+
+
+def _matrix(r: list[float]) -> list[list[float]]:
+    """Rotation matrix of a rotation vector (Rodrigues)."""
+    angle = math.sqrt(sum(v * v for v in r))
+    if angle < 1e-12:
+        return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    x, y, z = (v / angle for v in r)
+    c, s, t = math.cos(angle), math.sin(angle), 1 - math.cos(angle)
+    return [
+        [t * x * x + c, t * x * y - s * z, t * x * z + s * y],
+        [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
+        [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
+    ]
+
+
+def _rotation_between(r1: list[float], r2: list[float]) -> float:
+    """The angle [rad] between two orientations given as rotation vectors."""
+    a, b = _matrix(r1), _matrix(r2)
+    trace = sum(a[k][i] * b[k][i] for i in range(3) for k in range(3))  # trace(A^T B)
+    return math.acos(max(-1.0, min(1.0, (trace - 1) / 2)))
 
 
 class Worker:
@@ -231,7 +255,7 @@ class Worker:
             if self.receive.isProtectiveStopped() or self.receive.isEmergencyStopped():
                 raise self._ended(what)
             if not st.isAsyncOperationRunning() and int(st.operationId()) != before:
-                return True
+                return self._arrived(what, kind, target, stale_s)
             if not (control.isProgramRunning() and control.isConnected()):
                 raise self._ended(what)
             if not self.receive.isConnected():
@@ -251,6 +275,32 @@ class Worker:
             if self.channel.ready(poll_s) and self._between(rid, stale_s):
                 control.stopJ(2.0)
                 raise Fail(STOPPED, f"{what} stopped on request")
+
+    def _arrived(self, what: str, kind: str, target: list[float], stale_s: float) -> bool:
+        """A move is done only where the arm is at its target. ur-rtde's control interface
+        reconnects by itself after a drop and starts a new robot state, whose idle progress
+        register reads like the end of the move: seen once in 20 drops before this check."""
+        try:
+            self._fresh(stale_s)
+        except Fail as exc:  # commanded already: never LINK_DOWN (that would be retried)
+            raise Fail(DISCONNECTED if exc.code == LINK_DOWN else exc.code, f"{what}: {exc}")
+        if kind == "J":
+            q = [float(v) for v in self.receive.getActualQ()]
+            off = max(abs(a - b) for a, b in zip(q, target, strict=True))
+            if off <= ARRIVED_RAD:
+                return True
+            where = f"{off:.4f} rad"
+        else:
+            pose = [float(v) for v in self.receive.getActualTCPPose()]
+            dist = math.dist(pose[:3], target[:3])
+            turn = _rotation_between(pose[3:], target[3:])
+            if dist <= ARRIVED_M and turn <= ARRIVED_RAD:
+                return True
+            where = f"{dist * 1000:.1f} mm, {turn:.4f} rad"
+        why = self._ended(what)
+        if why.code != REFUSED:
+            raise why
+        raise Fail(FAILED, f"{what} reported done {where} from its target")
 
     def _between(self, rid: Any, stale_s: float) -> bool:
         """Answer a request that came during a move; True when it asks to stop the move."""

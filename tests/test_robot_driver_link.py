@@ -83,3 +83,12 @@ async def test_no_robot_is_a_clear_disconnect_and_leaves_no_worker() -> None:
     await robot.close()  # twice is fine
     with pytest.raises(DeviceDisconnected, match="not connected"):
         await robot.safety()
+
+
+def test_the_arrival_check_measures_orientation_as_an_angle() -> None:
+    import math
+
+    assert w._rotation_between([0.0, 0.0, 0.1], [0.0, 0.0, 0.3]) == pytest.approx(0.2)
+    assert w._rotation_between([math.pi, 0.0, 0.0], [-math.pi, 0.0, 0.0]) < 1e-6  # same turn
+    assert w._rotation_between([0.1, 0.2, 0.3], [0.1, 0.2, 0.3]) < 1e-6
+    assert w._rotation_between([0.0, 0.0, 0.0], [0.0, 1e-9, 0.0]) < 1e-6
