@@ -283,7 +283,8 @@ class Worker:
         try:
             self._fresh(stale_s)
         except Fail as exc:  # commanded already: never LINK_DOWN (that would be retried)
-            raise Fail(DISCONNECTED if exc.code == LINK_DOWN else exc.code, f"{what}: {exc}")
+            code = DISCONNECTED if exc.code == LINK_DOWN else exc.code
+            raise Fail(code, f"{what}: {exc}") from exc
         if kind == "J":
             q = [float(v) for v in self.receive.getActualQ()]
             off = max(abs(a - b) for a, b in zip(q, target, strict=True))
