@@ -25,6 +25,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CELL = [sys.executable, "-m", "cell"]
 PASSWORD = "op-secret-1"
 ACK = ua.NodeId(ua.ObjectIds.AcknowledgeableConditionType_Acknowledge)
+PACKML = "http://opcfoundation.org/UA/PackML/"
+O = ua.ObjectIds  # noqa: E741
 
 pytestmark = pytest.mark.slow
 
@@ -122,8 +124,9 @@ async def test_supervise_and_command_cell_run_over_opc_ua(tmp_path):
             # Parts run: counters, the last result and one event per part.
             await eventually(lambda: len(parts.events) >= 2, 90, "two part events")
             assert int(State.EXECUTE) in parts.states
-            processed = await n("PackML.Admin.ProdProcessedCount").read_value()
-            assert processed >= 2
+            await anonymous.load_data_type_definitions()  # OPC 30050's structures
+            [processed] = await n("PackML.Admin.ProdProcessedCount").read_value()
+            assert processed.Count >= 2
             assert await n("PackML.Admin.ProdGoodCount").read_value() == 0
             assert await n("PackML.Admin.ProdIncompleteCount").read_value() >= 2
             assert await n("PackML.LastResult.Verdict").read_value() == "INCOMPLETE"
@@ -195,3 +198,111 @@ async def test_reset_start_and_stop_a_cell_run_without_auto_start(tmp_path):
             await n("PackML").call_method(n("PackML.Stop"))
             await eventually(lambda: handler.states[-1] == int(State.STOPPED), 10, "Stopped")
             assert await n("PackML.AvailableCommands").read_value() == ["Reset", "Abort"]
+
+
+async def test_a_generic_packml_client_by_the_specs_browse_paths(tmp_path):
+    """What a PackML client written against OPC 30050 does, knowing nothing of the cell: find
+    the object by browse paths, read the Part 16 states, follow the transition events, command
+    through the machines' methods, set mode and speed, and work an alarm from the Server
+    object's events (comment, acknowledge, confirm, shelve), seen by the operator port too."""
+    async with cell_run(tmp_path / "data") as first:
+        operator, plc_control = first["operator"], first["twins"]["plc"]["control"]
+        c = Client(first["opcua"], timeout=10)
+        c.set_user("op")
+        c.set_password(PASSWORD)
+        async with c:
+            await c.load_data_type_definitions()
+            p = await c.get_namespace_index(PACKML)
+            folder = await c.nodes.objects.get_child(f"{p}:PackMLObjects")
+            [obj] = [
+                o
+                for o in await folder.get_children()
+                if await o.read_type_definition() == ua.NodeId(6, p)  # PackMLBaseObjectType
+            ]
+
+            async def at(*path: str) -> Node:
+                return await obj.get_child(list(path))
+
+            base = f"{p}:BaseStateMachine"
+            ms = (base, f"{p}:MachineState")
+            es = (*ms, f"{p}:ExecuteState")
+
+            async def state(machine: tuple[str, ...]) -> str | None:
+                text = await (await at(*machine, "0:CurrentState")).read_value()
+                return None if text is None else text.Text
+
+            assert await state(ms) == "Stopped"
+            assert await (await at(*ms, "0:CurrentState", "0:Number")).read_value() == 2
+            handler, on_server = Handler(), Handler()
+            sub = await c.create_subscription(50, handler)
+            await sub.subscribe_events(obj, c.get_node(ua.NodeId(O.TransitionEventType)))
+            alarm_sub = await c.create_subscription(50, on_server)
+            await alarm_sub.subscribe_events(
+                c.nodes.server, c.get_node(ua.NodeId(O.AlarmConditionType))
+            )
+
+            await (await at(*ms)).call_method(await at(*ms, f"{p}:Reset"))
+            await eventually(lambda: _transitions(handler)[-1:] == ["ResettingToIdle"], 10, "Idle")
+            execute = await at(*es)
+            await execute.call_method(
+                await at(*es, f"{p}:Start"), ua.Variant([], ua.VariantType.ExtensionObject)
+            )
+            await eventually(lambda: "StartingToExecute" in _transitions(handler), 10, "Execute")
+            assert await state(es) == "Execute"
+            with pytest.raises(ua.uaerrors.BadInvalidState):
+                await (await at(*ms)).call_method(await at(*ms, f"{p}:Reset"))
+            await obj.call_method(await at(f"{p}:SetUnitMode"), ua.Variant(1, ua.VariantType.Int32))
+            with pytest.raises(ua.uaerrors.BadNotSupported):
+                await obj.call_method(
+                    await at(f"{p}:SetMachSpeed"), ua.Variant(90.0, ua.VariantType.Float)
+                )
+            # A malformed call and junk arguments leave it running.
+            with pytest.raises(ua.UaStatusCodeError):
+                await obj.call_method(await at(f"{p}:SetMachSpeed"), ua.Variant(b"\x00" * 64))
+            assert await state(es) == "Execute"
+
+            # The door opens: the alarm reaches the Server object's subscribers.
+            await request(plc_control, "door_open")
+            await eventually(
+                lambda: any(e.ConditionName == "DOOR_OPEN" for e in on_server.events), 10, "alarm"
+            )
+            raised = [e for e in on_server.events if e.ConditionName == "DOOR_OPEN"][-1]
+            cond = c.get_node(raised.NodeId)
+            eid = ua.Variant(raised.EventId, ua.VariantType.ByteString)
+            await cond.call_method(
+                ua.NodeId(O.ConditionType_AddComment), eid, ua.LocalizedText("QA at the door")
+            )
+            await eventually(
+                lambda: on_server.events[-1].Comment.Text == "QA at the door", 10, "comment"
+            )
+            # Acknowledged from the operator port: the condition shows it.
+            await request(operator, "acknowledge")
+            await eventually(
+                lambda: getattr(on_server.events[-1], "AckedState/Id") is True, 10, "acked"
+            )
+            await cond.call_method(
+                ua.NodeId(O.AcknowledgeableConditionType_Confirm), eid, ua.LocalizedText("ok")
+            )
+            await eventually(
+                lambda: getattr(on_server.events[-1], "ConfirmedState/Id") is True, 10, "confirmed"
+            )
+            shelving = await cond.get_child("0:ShelvingState")
+            await shelving.call_method(ua.NodeId(O.ShelvedStateMachineType_OneShotShelve))
+            await eventually(
+                lambda: on_server.events[-1].SuppressedOrShelved is True, 10, "shelved"
+            )
+            assert await state(es) == "Held"
+            await request(plc_control, "door_close")
+            status = (await request(operator, "status"))["status"]
+            assert [a["acknowledged"] for a in status["alarms"] if a["name"] == "DOOR_OPEN"] == [
+                True
+            ]
+        trail = [
+            json.loads(line) for line in (tmp_path / "data" / "audit.log").read_text().splitlines()
+        ]
+        actions = [e["action"] for e in trail]
+        assert {"comment", "confirm", "shelve", "mach_speed_refused"} <= set(actions)
+
+
+def _transitions(handler: Handler) -> list[str]:
+    return [e.Transition.Text for e in handler.events]
