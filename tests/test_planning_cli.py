@@ -31,7 +31,9 @@ def small_part(tmp_path_factory):
 
 def _plan(capsys, part, csv, out, *extra):
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-    args = ["plan", str(part), "--study", str(csv), "--out", str(out), "--step-deg", "20"]
+    args = ["plan", str(part), "--out", str(out), "--step-deg", "20"]
+    if csv is not None:  # the study's map; without one, the physics rule (the default)
+        args += ["--study", str(csv), "--admissibility", "study"]
     args += ["--time-limit-s", "20", "--no-robot", *extra]
     assert main(args) == 0
     lines = capsys.readouterr().out.strip().splitlines()
@@ -86,9 +88,50 @@ def test_plan_reference_needs_more_captures_and_errors_are_clear(tmp_path, capsy
     )
     assert ref["captures"] >= ixy["captures"]  # the fixture's reference window is narrower
     assert (
-        main(["plan", str(small_part), "--study", str(tmp_path / "none.csv"), "--out", "x.yaml"])
+        main(
+            [
+                "plan",
+                str(small_part),
+                "--study",
+                str(tmp_path / "none.csv"),
+                "--out",
+                "x.yaml",
+                "--admissibility",
+                "study",
+            ]
+        )
         == 2
     )
     assert main(["plan", str(small_part), "--study", str(csv), "--out", str(tmp_path / "c.yaml"),
-                 "--material", "dielectric"]) == 2  # fmt: skip
+                 "--material", "dielectric", "--admissibility", "study"]) == 2  # fmt: skip
     assert "no rows" in capsys.readouterr().err
+
+
+def test_the_physics_rule_plans_without_a_study_and_the_recipe_names_its_faces(
+    tmp_path, capsys, small_part
+):
+    out = tmp_path / "recipes" / "block.yaml"
+    res = _plan(capsys, small_part, None, out, "--no-verify", "--exposure-us", "20000")
+    assert res["admissibility"] == "physics" and res["poses"] >= 1
+    recipe = load_recipe(out)
+    plan = recipe.extra["plan"]
+    assert plan["admissibility"] == "physics" and plan["detect_dn"] == 6
+    assert recipe.camera.exposure_us == 20000
+    from cell.planning.coverage import covered_faces
+
+    faces = json.loads((out.parent / plan["faces"]).read_text())["faces"]
+    assert covered_faces(recipe).tolist() == faces
+    assert res["covered_mm2"] > 0
+
+
+def test_the_papers_rule_ignores_the_lighting_angle(tmp_path, capsys, small_part):
+    """The fixture's rate is 0.95 at view <= 40 and light <= 60 deg (7 of its 10 lighting
+    angles), else 0.3: averaged over the lighting angles 0.755 wherever the view is <= 40."""
+    csv = write_fixture_csv(tmp_path / "success.csv")
+    out = tmp_path / "paper.yaml"
+    args = ["--no-verify", "--admissibility", "paper"]
+    assert main(["plan", str(small_part), "--study", str(csv), "--out", str(out), "--no-robot",
+                 "--step-deg", "20", *args, "--threshold", "0.8"]) == 1  # fmt: skip
+    res = _plan(capsys, small_part, None, out, "--study", str(csv), *args, "--threshold", "0.75")
+    assert res["admissibility"] == "paper" and res["coverage_pct"] > 50
+    assert load_recipe(out).extra["plan"]["admissibility"] == "paper"

@@ -1,7 +1,19 @@
-"""``cell plan PART``: plan the captures that inspect a part, from the study's success maps.
+"""``cell plan PART``: plan the captures that inspect a part.
 
     cell plan emblem --material metal --pattern interlaced-xy --px-per-mm 15 --threshold 0.8 \\
-        --out recipes/emblem-interlaced-xy.yaml [--study docs/study/success.csv] [--time-limit-s 60]
+        --out recipes/emblem-interlaced-xy.yaml [--admissibility physics|study|paper] \\
+        [--config CELL.yaml] [--study docs/study/success.csv] [--time-limit-s 60]
+
+Which faces a capture can inspect (``--admissibility``):
+- ``physics`` (default): from the physics of each face's real geometry under the cell's light
+  (sim/admissibility.py): its 3D viewing and lighting directions, the golden level at
+  ``--exposure-us`` (saturation included), and the change each defect kind of ``--defect-mm``
+  makes over its footprint; admissible where the share of its pixels changed by the band
+  (``--detect-dn``, default 6 DN: the shipped recipes' band floor) reaches chi.
+- ``study``: a lookup into a study's success map at (scale, viewing angle, signed lighting
+  angle), the light assumed in the plane of incidence (how the recipes up to v6 were planned).
+- ``paper``: the paper's section 6 rule: admissible by viewing angle and scale alone, the
+  study's success rates averaged over its lighting angles (the paper's study by default).
 
 PART is a mesh (STL, OBJ, PLY; mm, in the part frame) or a built-in part (``emblem``). Writes the
 recipe (schema cell-recipe/1), and next to it (or in --report-dir) NAME.plan.md and NAME.plan.csv
@@ -62,15 +74,33 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--study", type=Path, default=None, help="success.csv or .csv.gz (default: docs/study/)"
     )
-    p.add_argument("--rog-mm", type=float, default=None, help="region size (default: best)")
+    p.add_argument(
+        "--admissibility",
+        choices=("physics", "study", "paper"),
+        default="physics",
+        help="what decides a face admissible (default physics; see above)",
+    )
+    p.add_argument(
+        "--exposure-us",
+        type=float,
+        default=41700.0,
+        help="physics: the recipe's exposure (default 41.7 ms, the shipped recipes')",
+    )
+    p.add_argument("--levels", type=int, default=20, help="physics: the pattern's levels")
+    p.add_argument(
+        "--defect-mm", type=float, default=0.45, help="physics: defect size (the smallest seeded)"
+    )
+    p.add_argument(
+        "--rog-mm", type=float, default=None, help="region size (default: best; physics 0.6)"
+    )
     p.add_argument("--defects", default=None, help="defect kinds to require (default: all)")
     p.add_argument("--aggregate", choices=("mean", "min"), default="mean")
     p.add_argument(
         "--detect-dn",
         type=int,
-        default=1,
-        help="pixel threshold [DN] of the study's success rate to plan with (1: success_rate; "
-        "N: the column success_rate_chiN, e.g. the cell's compare band)",
+        default=None,
+        help="the compare's band [DN]: physics default 6; study/paper: the study's column "
+        "success_rate_chiN (default 1: success_rate)",
     )
     p.add_argument("--coverage", type=float, default=0.999, help="target fraction of the area")
     p.add_argument("--time-limit-s", type=float, default=120.0, help="search safety net")
@@ -102,27 +132,35 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     t_start = time.perf_counter()
+    rule = getattr(args, "admissibility", "study")
+    physics_rule = rule == "physics"
+    if getattr(args, "detect_dn", None) is None:
+        args.detect_dn = 6 if physics_rule else 1
     study = args.study or next((p for p in DEFAULT_STUDIES if p.is_file()), DEFAULT_STUDIES[0])
-    if not study.is_file():
+    if not physics_rule and not study.is_file():
         print(f"cell plan: no study CSV at {study} (give --study)", file=sys.stderr)
         return 2
+    smap, physics = None, None
     try:
         part = load_part(args.part)
         defects = tuple(args.defects.split(",")) if args.defects else None
-        maps = success_maps(
-            read_study_rows(study, rate_column(args.detect_dn)),
-            args.material,
-            args.pattern,
-            defects,
-            args.aggregate,
-        )
-        smap = pick_map(maps, args.threshold, args.rog_mm, args.px_per_mm)
+        if physics_rule:
+            physics = physics_rule_of(args, defects)
+        else:
+            maps = success_maps(
+                read_study_rows(study, rate_column(args.detect_dn)),
+                args.material,
+                args.pattern,
+                defects,
+                args.aggregate,
+            )
+            smap = pick_map(maps, args.threshold, args.rog_mm, args.px_per_mm)
     except (OSError, ValueError) as exc:
         print(f"cell plan: {exc}", file=sys.stderr)
         return 2
     try:
         light, tool_extras = _cell_light(args.config)
-        geometry = compose.planner_geometry(light)
+        geometry = compose.planner_geometry(light, fixed_ok=physics_rule)
     except ValueError as exc:  # a bad config or a light the planner cannot plan with
         print(f"cell plan: {exc}", file=sys.stderr)
         return 2
@@ -130,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
         standoff_mm=geometry["standoff_mm"],
         px_per_mm=args.px_per_mm,
         projector_offset_mm=geometry["projector_offset_mm"],
+        light_in_part_mm=geometry.get("light_in_part_mm"),
     )
     pose_fn = compose.planner_pose_fn()
     if args.no_robot:
@@ -146,7 +185,9 @@ def run(args: argparse.Namespace) -> int:
         time_limit_s=args.time_limit_s,
         node_limit=args.node_limit,
     )
-    plan = make_plan(part, smap, rig, pose_fn, travel_fn, reach_fn, settings)
+    plan = make_plan(
+        part, smap, rig, pose_fn, travel_fn, reach_fn, settings, physics=physics, rule=rule
+    )
     verify = None if args.no_verify else _verify(plan)
 
     name = args.name or args.out.stem
@@ -162,18 +203,24 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(
             f"cell plan: no viewpoint inspects any face at chi {args.threshold:g} with "
-            f"{smap.label}; no recipe written (the table and picture say why)",
+            f"{plan.label}; no recipe written (the table and picture say why)",
             file=sys.stderr,
         )
     Path(f"{stem}.plan.md").write_text(_markdown(plan, name, study, verify))
     Path(f"{stem}.plan.csv").write_text(table_csv(plan.rows))
     labels = [f"{r.n}: yaw {r.yaw_deg:g}, pitch {r.pitch_deg:g}" for r in plan.rows]
     title = (
-        f"{part.name}: {smap.label}, {args.px_per_mm:g} px/mm, chi {args.threshold:g} - "
-        f"{len(plan.order)} captures, {plan.coverage_pct:.2f}% inspected"
+        f"{part.name}: {plan.label}, {args.px_per_mm:g} px/mm, chi {args.threshold:g} - "
+        f"{len(plan.order)} poses, {plan.coverage_pct:.2f}% inspected"
     )
     coverage_png(f"{stem}.plan.png", part, plan.owner, labels, title)
-    _map_png(plan, f"{stem}.plan.map.png", args.px_per_mm)
+    if plan.success is not None:
+        _map_png(plan, f"{stem}.plan.map.png", args.px_per_mm)
+    if physics_rule:  # the claimed faces: what cell line seeds by (plan.faces)
+        faces = np.flatnonzero(plan.owner >= 0)
+        Path(f"{stem}.plan.faces.json").write_text(
+            json.dumps({"tool": "cell plan", "faces": [int(f) for f in faces]}) + "\n"
+        )
     summary = _summary(plan, verify, time.perf_counter() - t_start, int(getattr(args, "phases", 1)))
     summary.update(
         recipe=str(args.out) if wrote_recipe else None,
@@ -227,6 +274,7 @@ def _map_png(plan: Plan, path: str, scale: float) -> None:
     """The success map at the recipe's scale (interpolated like the planner does) and the
     (view, light) pairs of every front-facing, visible, lit face from every candidate."""
     m = plan.success
+    assert m is not None
     v, li = np.meshgrid(m.view_deg, m.light_deg, indexing="ij")
     rate = m.success(np.full(v.shape, scale), v, li)
     vis = plan.visibility
@@ -269,6 +317,25 @@ def _verify(plan: Plan) -> dict[str, Any]:
     }
 
 
+def physics_rule_of(args: argparse.Namespace, defects: tuple[str, ...] | None) -> Any:
+    """The physics rule for the plan's settings (built by the composition root)."""
+    from cell.compose.planner import planner_physics
+
+    return planner_physics(
+        material=args.material,
+        exposure_us=float(args.exposure_us),
+        pattern=args.pattern,
+        levels=int(args.levels),
+        colour=True,
+        brightness_pct=80.0,
+        band_dn=float(args.detect_dn),
+        chi=float(args.threshold),
+        size_mm=float(args.defect_mm),
+        defects=defects,
+        aggregate=args.aggregate,
+    )
+
+
 def _cell_light(config_path: str | None) -> tuple[Any, tuple[Any, ...]]:
     """The cell's one light and the boxes it adds to the tool (for the robot's reach map)."""
     from cell import config as config_mod
@@ -284,7 +351,8 @@ def _summary(
     p = plan.problem
     out: dict[str, Any] = {
         "part": plan.part.source,
-        "study_map": plan.success.label,
+        "study_map": plan.label,
+        "admissibility": plan.rule,
         "poses": len(plan.order),  # robot poses
         "captures": len(plan.order) * phases,  # exposures: every pose under each phase
         "coverage_pct": round(plan.coverage_pct, 4),
@@ -318,6 +386,9 @@ def recipe_dict(
     plan: Plan, args: argparse.Namespace, name: str, study: Path, travel_is_robot: bool
 ) -> dict[str, Any]:
     smap = plan.success
+    physics_rule = plan.physics is not None
+    rog = smap.rog_mm if smap is not None else (args.rog_mm or 0.6)
+    levels = smap.levels if smap is not None else int(args.levels)
     captures: list[dict[str, Any]] = []
     phases = int(getattr(args, "phases", 1))
     for r in plan.rows:
@@ -338,7 +409,26 @@ def recipe_dict(
         for k in range(1, phases):
             captures.append({**capture, "pattern_shift": {"x": k / phases, "y": k / phases}})
     mesh = _mesh_ref(plan.part.source, args.part, args.out)
-    digest = hashlib.sha256(study.read_bytes()).hexdigest()[:16]
+    if physics_rule:
+        source: dict[str, Any] = {
+            "admissibility": "physics",
+            "physics": {
+                "rule": "sim/admissibility.py",
+                "exposure_us": args.exposure_us,
+                "defect_mm": args.defect_mm,
+                "band_dn": args.detect_dn,
+            },
+            "faces": f"{name}.plan.faces.json",
+            "study_map": plan.label,
+        }
+    else:
+        digest = hashlib.sha256(study.read_bytes()).hexdigest()[:16]
+        source = {
+            "admissibility": plan.rule,
+            "study": str(study),
+            "study_sha256_16": digest,
+            "study_map": plan.label,
+        }
     return {
         "schema": SCHEMA,
         "id": args.id if args.id is not None else 1000 + zlib.crc32(name.encode()) % 60000,
@@ -347,15 +437,20 @@ def recipe_dict(
         "part": {"mesh": mesh, "material": args.material},
         "pattern": {
             "kind": args.pattern,
-            "rog_mm": smap.rog_mm,
+            "rog_mm": rog,
             # the schema wants >= 2 levels; the reference pattern (one uniform light) uses none
-            "levels": max(smap.levels, 2),
+            "levels": max(levels, 2),
             "colour": True,
             "brightness_pct": 80,
         },
         # The study's success maps hold at the study's one exposure (a Lambertian white at 80 %
-        # of full scale), which is 10 ms for the camera twin at the 300 mm reference distance.
-        "camera": {"exposure_us": 10000, "gain_db": 0, "pixel_format": "rgb8"},
+        # of full scale), which is 10 ms for the camera twin at the 300 mm reference distance;
+        # the physics rule plans at the exposure it is given.
+        "camera": {
+            "exposure_us": int(args.exposure_us) if physics_rule else 10000,
+            "gain_db": 0,
+            "pixel_format": "rgb8",
+        },
         "captures": captures,
         "golden": {"path": f"golden/{name}"},
         "plan": {
@@ -363,11 +458,9 @@ def recipe_dict(
             "px_per_mm": args.px_per_mm,
             "chi": args.threshold,
             "detect_dn": args.detect_dn,
-            "study": str(study),
-            "study_sha256_16": digest,
-            "study_map": smap.label,
-            "defects": list(smap.defects),
-            "aggregate": smap.aggregate,
+            **source,
+            "defects": list(plan.defects),
+            "aggregate": plan.aggregate,
             "coverage_pct": round(plan.coverage_pct, 4),
             "inspectable_mm2": round(plan.part.inspectable_area_mm2, 3),
             "optimum_captures": len(plan.optimum.captures) if plan.optimum.optimal else None,
@@ -391,7 +484,7 @@ def _mesh_ref(source: str, part: str, out: Path) -> str:
 
 def _yaml_text(recipe: dict[str, Any], plan: Plan) -> str:
     head = (
-        f"# Planned by `cell plan` for {plan.part.source} ({plan.success.label}).\n"
+        f"# Planned by `cell plan` for {plan.part.source} ({plan.label}).\n"
         "# Captures are in the order the robot takes them; docs/planning.md explains the method.\n"
     )
     return head + yaml.dump(
@@ -415,11 +508,12 @@ def _markdown(plan: Plan, name: str, study: Path, verify: dict[str, Any] | None)
         else f">= {plan.optimum.lower_bound:g} (not proven: {plan.optimum.status})"
     )
     lines = [
-        f"# Plan {name}: {plan.part.source}, {plan.success.label}",
+        f"# Plan {name}: {plan.part.source}, {plan.label}",
         "",
-        f"- study: `{study}`; chi = {s.chi:g}; scale {plan.rig.px_per_mm:g} px/mm at "
-        f"{plan.rig.standoff_mm:g} mm; defects {', '.join(plan.success.defects)} "
-        f"({plan.success.aggregate})",
+        f"- admissibility: {plan.rule}"
+        + (f" (study `{study}`)" if plan.success is not None else " (sim/admissibility.py)")
+        + f"; chi = {s.chi:g}; scale {plan.rig.px_per_mm:g} px/mm at "
+        f"{plan.rig.standoff_mm:g} mm; defects {', '.join(plan.defects)} ({plan.aggregate})",
         f"- candidates: {len(plan.candidates)} reachable of "
         f"{len(plan.candidates) + len(plan.unreachable)} (yaw/pitch every {s.step_deg:g} deg "
         f"to +-{s.limit_deg:g})",

@@ -57,3 +57,58 @@ def planner_face_id_renderer(
     from sim.camera.faceid import FaceIdRenderer
 
     return FaceIdRenderer(mesh, width_px, height_px, focal_px, principal_px)
+
+
+class PhysicsRule:
+    """The planner's physics rule (cell.planning.visibility.PairRule) over
+    :mod:`sim.admissibility`: a point source's light on the face's real geometry, the defect's
+    change over its footprint, the recipe's exposure and the compare's band."""
+
+    def __init__(
+        self,
+        *,
+        material: str,
+        exposure_us: float,
+        pattern: str,
+        levels: int,
+        colour: bool,
+        brightness_pct: float,
+        band_dn: float,
+        chi: float,
+        size_mm: float,
+        defects: tuple[str, ...] | None,
+        aggregate: str,
+    ) -> None:
+        from sim import admissibility
+
+        kinds = tuple(defects) if defects else admissibility.KINDS
+        unknown = sorted(set(kinds) - set(admissibility.KINDS))
+        if unknown:
+            raise ValueError(f"defect kinds {unknown}: the physics knows {admissibility.KINDS}")
+        self._physics = admissibility.physics_for(
+            material, exposure_us, pattern, levels, colour, brightness_pct,
+            band_dn=band_dn, chi=chi, size_mm=size_mm, kinds=kinds, aggregate=aggregate,
+        )  # fmt: skip
+        self._evaluate = admissibility.evaluate
+        self.defects = tuple(sorted(kinds))
+        self.aggregate = aggregate
+        self.label = (
+            f"physics: {material} {pattern} x {levels} at {exposure_us / 1000:g} ms, band "
+            f"{band_dn:g} DN, {size_mm:g} mm defects"
+        )
+
+    def __call__(
+        self,
+        centroid: Any,
+        normal: Any,
+        camera_to_part: Any,
+        focal_px: float,
+        light_mm: Any,
+    ) -> tuple[Any, Any]:
+        r = self._evaluate(self._physics, centroid, normal, camera_to_part, focal_px, light_mm)
+        return r.admissible, r.combined
+
+
+def planner_physics(**settings: Any) -> PhysicsRule:
+    """The physics admissibility rule for ``cell plan --admissibility physics``."""
+    return PhysicsRule(**settings)

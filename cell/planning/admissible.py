@@ -107,6 +107,20 @@ class SuccessMap:
             out.append((float(light), [float(v) for v in self.view_deg[ok]]))
         return out
 
+    def light_averaged(self) -> SuccessMap:
+        """The paper's planning rule (section 6): a face is admissible by its viewing angle and
+        scale alone, the success rates averaged over the study's lighting angles (a grid point
+        with no lighting angle rendered stays NaN). One lighting angle remains (0): any lookup
+        gets the average."""
+        with np.errstate(invalid="ignore"):
+            counts = np.sum(~np.isnan(self.rate), axis=2, keepdims=True)
+            total = np.nansum(self.rate, axis=2, keepdims=True)
+            rate = np.where(counts > 0, total / np.maximum(counts, 1), np.nan)
+        return SuccessMap(
+            self.material, self.pattern, self.rog_mm, self.levels, self.defects,
+            self.aggregate, self.scales, self.view_deg, np.array([0.0]), rate,
+        )  # fmt: skip
+
     @property
     def label(self) -> str:
         if self.pattern == "reference":

@@ -15,10 +15,20 @@ from cell.recipe.schema import Recipe
 def covered_faces(recipe: Recipe, audited: bool = True) -> np.ndarray:
     """Faces the recipe's captures inspect, by the planner's own rule (cell.planning); where
     the recipe names a coverage audit (plan.audit.faces, ``cell diag coverage-audit``), only the
-    faces it confirmed on the mesh against the taught bands."""
+    faces it confirmed on the mesh against the taught bands.
+
+    The rule is the recipe's ``plan.admissibility``: ``physics`` names the faces the planner
+    claimed (plan.faces, written by ``cell plan``); ``study`` (a recipe that names none, as
+    every recipe up to emblem v6) and ``paper`` evaluate the study's map again."""
     from cell.planning import admissible, parts, visibility
 
     plan = recipe.extra.get("plan", {})
+    rule = str(plan.get("admissibility", "study"))
+    if rule == "physics":
+        faces = np.asarray(
+            json.loads(recipe_path(recipe, str(plan["faces"])).read_text())["faces"], np.int64
+        )
+        return _audited(recipe, faces, plan, audited)
     study = recipe_path(recipe, str(plan.get("study", "docs/study/success.csv")))
     part = parts.load_part(mesh_path(recipe))
     maps = admissible.success_maps(
@@ -29,6 +39,8 @@ def covered_faces(recipe: Recipe, audited: bool = True) -> np.ndarray:
         plan.get("aggregate", "mean"),
     )
     success = admissible.pick_map(maps, float(plan.get("chi", 0.8)), recipe.pattern.rog_mm)
+    if rule == "paper":
+        success = success.light_averaged()
     geo = planner_geometry()
     rig = visibility.Rig(
         standoff_mm=recipe.captures[0].standoff_mm,
@@ -38,8 +50,12 @@ def covered_faces(recipe: Recipe, audited: bool = True) -> np.ndarray:
     views = visibility.viewpoints(
         [(c.yaw_deg, c.pitch_deg) for c in recipe.captures], planner_pose_fn(), rig.standoff_mm
     )
-    vis = visibility.evaluate(part, views, rig, success, float(plan.get("chi", 0.8)))
-    faces = np.flatnonzero(vis.inspected.any(axis=0))
+    chi = float(plan.get("chi", 0.8))
+    vis = visibility.evaluate(part, views, rig, success, chi, need_lit=rule != "paper")
+    return _audited(recipe, np.flatnonzero(vis.inspected.any(axis=0)), plan, audited)
+
+
+def _audited(recipe: Recipe, faces: np.ndarray, plan: dict, audited: bool) -> np.ndarray:
     audit = plan.get("audit")
     if audited and audit:
         confirmed = json.loads(recipe_path(recipe, str(audit["faces"])).read_text())["faces"]

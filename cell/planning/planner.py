@@ -19,6 +19,7 @@ from cell.planning.ordering import TravelFn, order_captures
 from cell.planning.parts import Part
 from cell.planning.report import CaptureRow
 from cell.planning.visibility import (
+    PairRule,
     PoseFn,
     Rig,
     Viewpoint,
@@ -48,7 +49,7 @@ class PlanSettings:
 class Plan:
     part: Part
     rig: Rig
-    success: SuccessMap
+    success: SuccessMap | None  # the study's map (rules "study" and "paper")
     settings: PlanSettings
     candidates: list[Viewpoint]  # reachable candidates, in grid order
     unreachable: list[tuple[float, float]]
@@ -63,6 +64,29 @@ class Plan:
     owner: np.ndarray  # (F,) position in ``order`` of the capture that first inspects a face
     claimed: list[np.ndarray]  # per capture (in order): faces it inspects
     seconds: dict[str, float] = field(default_factory=dict)
+    physics: PairRule | None = None  # the physics rule, where it decided admissibility
+    rule: str = "study"  # physics | study | paper
+
+    @property
+    def label(self) -> str:
+        """What decided admissibility, in words (the study map's label, or the physics')."""
+        if self.physics is not None:
+            return self.physics.label
+        assert self.success is not None
+        suffix = " (paper's rule: averaged over lighting)" if self.rule == "paper" else ""
+        return self.success.label + suffix
+
+    @property
+    def defects(self) -> tuple[str, ...]:
+        src = self.physics if self.physics is not None else self.success
+        assert src is not None
+        return tuple(src.defects)
+
+    @property
+    def aggregate(self) -> str:
+        src = self.physics if self.physics is not None else self.success
+        assert src is not None
+        return src.aggregate
 
     @property
     def covered_area_mm2(self) -> float:
@@ -79,14 +103,22 @@ class Plan:
 
 def make_plan(
     part: Part,
-    success: SuccessMap,
+    success: SuccessMap | None,
     rig: Rig,
     pose_fn: PoseFn,
     travel_fn: TravelFn,
     reach_fn: ReachFn | None = None,
     settings: PlanSettings | None = None,
+    *,
+    physics: PairRule | None = None,
+    rule: str | None = None,
 ) -> Plan:
+    """Plan with the physics rule where given, else the study's map: ``rule="paper"`` takes
+    the map as the paper does (averaged over the lighting angles, the light not required)."""
     s = settings or PlanSettings()
+    rule = rule or ("physics" if physics is not None else "study")
+    if rule == "paper" and success is not None:
+        success = success.light_averaged()
     t: dict[str, float] = {}
     t0 = time.perf_counter()
     grid = candidate_grid(s.step_deg, s.limit_deg)
@@ -97,7 +129,7 @@ def make_plan(
     t["reach_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    vis = evaluate(part, views, rig, success, s.chi)
+    vis = evaluate(part, views, rig, success, s.chi, physics, need_lit=rule != "paper")
     t["visibility_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -123,7 +155,7 @@ def make_plan(
     rows, owner, claimed = _rows(part, rig, vis, order, order_local, cost)
     return Plan(
         part, rig, success, s, views, unreachable, vis, problem, bnb, greedy, optimum,
-        order, tour_s, rows, owner, claimed, t,
+        order, tour_s, rows, owner, claimed, t, physics, rule,
     )  # fmt: skip
 
 

@@ -12,22 +12,35 @@ from cell.recipe.schema import Recipe
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def planner_geometry(light: Any = None) -> dict[str, Any]:
-    """The cell's camera geometry for the planner, in mm: the standoff from the cell layout, the
-    projector's place on the tool from its mount (``light``: a :class:`cell.lighting.LightSource`,
-    default the cell's default light). The planner's lighting rule follows a source that rides on
-    the tool; a source fixed in the cell is refused here with that reason."""
+def planner_geometry(light: Any = None, fixed_ok: bool = False) -> dict[str, Any]:
+    """The cell's camera geometry for the planner, in mm: the standoff from the cell layout and
+    the light's place (``light``: a :class:`cell.lighting.LightSource`, default the cell's
+    default light): on the tool, ``projector_offset_mm`` in the camera frame; fixed in the cell,
+    ``light_in_part_mm``, its position in the part frame (the study's lighting rule moves with
+    the camera, so only the physics rule plans with a fixed source: ``fixed_ok``)."""
+    from cell.geometry.frames import tcp_in_part_mm
     from cell.geometry.layout import DEFAULT_LAYOUT
     from cell.lighting import DEFAULT_LIGHTS, LightingError, ToolMount
 
     source = light if light is not None else DEFAULT_LIGHTS[0]
-    if not isinstance(source.mount, ToolMount):
+    if not isinstance(source.mount, ToolMount) and not fixed_ok:
         raise LightingError(
-            f"lights.{source.name}: the planner plans with a source on the tool (its study "
-            "geometry moves with the camera); a source fixed in the cell is not planned yet"
+            f"lights.{source.name}: a source fixed in the cell is not planned with the study's "
+            "map (its geometry moves with the camera); plan it with --admissibility physics"
         )
-    offset = tuple(float(v) for v in source.mount.camera_to_source()[:3, 3])
-    return {"standoff_mm": DEFAULT_LAYOUT.standoff_m * 1000.0, "projector_offset_mm": offset}
+    out: dict[str, Any] = {"standoff_mm": DEFAULT_LAYOUT.standoff_m * 1000.0}
+    if isinstance(source.mount, ToolMount):
+        offset = tuple(float(v) for v in source.mount.camera_to_source()[:3, 3])
+        out.update(projector_offset_mm=offset, light_in_part_mm=None)
+    else:
+        pose = tcp_in_part_mm(
+            source.mount.pose_base, DEFAULT_LAYOUT.part_centre_base_m, DEFAULT_LAYOUT.part_yaw_rad
+        )
+        out.update(
+            projector_offset_mm=(0.0, 0.0, 0.0),
+            light_in_part_mm=tuple(float(v) for v in pose[:3, 3]),
+        )
+    return out
 
 
 def planner_pose_fn() -> Any:

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import trimesh
@@ -49,9 +50,32 @@ _SAMPLE_WEIGHTS = np.array(
 _RAY_EPS_MM = 1e-3
 
 
+class PairRule(Protocol):
+    """A face's admissibility from the physics of its geometry (injected by the composition
+    root: :func:`cell.compose.planner.planner_physics`, sim/admissibility.py). Called once with
+    every (face, view) pair that is seen and lit: centroids (N, 3), normals (N, 3), the camera
+    pose of each pair (N, 4, 4), the focal length [px] and the light's position (N, 3), all in
+    the part frame [mm]; returns (admissible (N,) bool, combined success (N,) float)."""
+
+    label: str
+    defects: tuple[str, ...]
+    aggregate: str
+
+    def __call__(
+        self,
+        centroid: np.ndarray,
+        normal: np.ndarray,
+        camera_to_part: np.ndarray,
+        focal_px: float,
+        light_mm: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
+
 @dataclass(frozen=True)
 class Rig:
-    """The camera and projector as the planner sees them (lengths in mm)."""
+    """The camera and projector as the planner sees them (lengths in mm). The light rides on the
+    tool at ``projector_offset_mm`` in the camera frame, or (``light_in_part_mm`` set) stands
+    fixed in the cell at that point of the part frame."""
 
     standoff_mm: float = 300.0
     px_per_mm: float = 15.0
@@ -59,6 +83,13 @@ class Rig:
     projector_offset_mm: tuple[float, float, float] = (60.0, 0.0, 0.0)  # camera frame
     roi_margin_px: int = 8
     roi_align_px: int = 8
+    light_in_part_mm: tuple[float, float, float] | None = None
+
+    def light_position(self, camera_to_part: np.ndarray) -> np.ndarray:
+        """Where the light is for a camera pose (part frame, mm)."""
+        if self.light_in_part_mm is not None:
+            return np.asarray(self.light_in_part_mm, float)
+        return camera_to_part[:3, :3] @ np.asarray(self.projector_offset_mm) + camera_to_part[:3, 3]
 
     @property
     def focal_px(self) -> float:
@@ -108,6 +139,7 @@ class Visibility:
     view_deg: np.ndarray  # float32
     light_deg: np.ndarray  # float32
     stats: dict[str, float] = field(default_factory=dict)
+    success: np.ndarray | None = None  # float32 (C, F): the physics rule's combined rate
 
 
 def project(rig: Rig, camera_to_part: np.ndarray, points_mm: np.ndarray) -> np.ndarray:
@@ -159,9 +191,15 @@ def evaluate(
     part: Part,
     views: Sequence[Viewpoint],
     rig: Rig,
-    success: SuccessMap,
+    success: SuccessMap | None,
     chi: float,
+    physics: PairRule | None = None,
+    *,
+    need_lit: bool = True,
 ) -> Visibility:
+    """The masks of every candidate. Admissible by ``physics`` where given (every seen and lit
+    pair in one call), else by the success map. ``need_lit=False`` (the paper's rule: a face is
+    admissible by its viewing angle and scale alone) does not ask that the light reach it."""
     mesh = part.mesh
     tri = np.asarray(mesh.triangles, dtype=np.float64)  # (F, 3, 3)
     normals = np.asarray(mesh.face_normals, dtype=np.float64)
@@ -174,10 +212,14 @@ def evaluate(
     view_a = np.full((c, f), np.nan, np.float32)
     light_a = np.full((c, f), np.nan, np.float32)
     w, h = rig.sensor_px
-    same_side = bool(len(success.light_deg) and float(np.min(success.light_deg)) < 0.0)
+    if success is None and physics is None:
+        raise ValueError("evaluate needs a success map or a physics rule")
+    same_side = bool(
+        success is not None and len(success.light_deg) and float(np.min(success.light_deg)) < 0.0
+    )
     for i, vp in enumerate(views):
         cam = vp.position_mm
-        proj_pos = vp.camera_to_part[:3, :3] @ np.asarray(rig.projector_offset_mm) + cam
+        proj_pos = rig.light_position(vp.camera_to_part)
         to_cam = cam - centroids
         to_cam /= np.linalg.norm(to_cam, axis=1, keepdims=True)
         va = _angle_deg(normals, to_cam)
@@ -194,20 +236,51 @@ def evaluate(
         la = _angle_deg(normals, to_proj)
         lookup = _signed_light(normals, to_cam, to_proj, la) if same_side else la
         lit = np.zeros(f, bool)
-        cand = np.flatnonzero(vis & (la < 90.0))
-        lit[cand] = _unoccluded(rays, samples[cand], normals[cand], proj_pos)
+        if need_lit:
+            cand = np.flatnonzero(vis & (la < 90.0))
+            lit[cand] = _unoccluded(rays, samples[cand], normals[cand], proj_pos)
+        else:
+            lit = vis.copy()
         depth = project(rig, vp.camera_to_part, centroids)[:, 2]
         sc = rig.focal_px / np.where(depth > 0, depth, np.inf)
-        adm = success.admissible(sc, va, lookup, chi) & front
+        if success is not None and physics is None:
+            adm = success.admissible(sc, va, lookup, chi) & front
+        else:
+            adm = np.zeros(f, bool)  # filled below, for the seen and lit pairs at once
         masks["front"][i], masks["fov"][i], masks["vis"][i] = front, fov, vis
         masks["lit"][i], masks["adm"][i] = lit, adm
         scale[i], view_a[i], light_a[i] = sc, va, la
+    rate = None
+    if physics is not None:
+        rate = _physics(physics, views, rig, centroids, normals, masks)
     inspected = masks["vis"] & masks["lit"] & masks["adm"] & masks["fov"]
     inspected &= part.inspectable[None, :]
     return Visibility(
         list(views), masks["front"], masks["fov"], masks["vis"], masks["lit"], masks["adm"],
-        inspected, scale, view_a, light_a,
+        inspected, scale, view_a, light_a, success=rate,
     )  # fmt: skip
+
+
+def _physics(
+    rule: PairRule,
+    views: Sequence[Viewpoint],
+    rig: Rig,
+    centroids: np.ndarray,
+    normals: np.ndarray,
+    masks: dict[str, np.ndarray],
+) -> np.ndarray:
+    """Fill ``masks["adm"]`` from the physics rule for every seen and lit pair; the combined
+    success rate (C, F), NaN where not evaluated."""
+    todo = masks["vis"] & masks["lit"] & masks["fov"]
+    ci, fi = np.nonzero(todo)
+    rate = np.full(todo.shape, np.nan, np.float32)
+    if len(ci):
+        poses = np.stack([v.camera_to_part for v in views])[ci]
+        lights = np.stack([rig.light_position(v.camera_to_part) for v in views])[ci]
+        adm, comb = rule(centroids[fi], normals[fi], poses, rig.focal_px, lights)
+        masks["adm"][ci, fi] = adm
+        rate[ci, fi] = comb
+    return rate
 
 
 def roi_for(rig: Rig, vp: Viewpoint, part: Part, faces: np.ndarray) -> tuple[int, int, int, int]:
