@@ -95,6 +95,9 @@ class RecipeEngine:
         self.locate = locate
         self.on_cycle = on_cycle
         self._shown: tuple[Any, float] | None = None
+        # (sequence, exposure start) of the last frame the camera gave: a frame that is not
+        # newer than it is one the camera gave before (a stale frame, issue 19's fault matrix)
+        self._last_frame: tuple[int, float] | None = None
         self.last_pattern_s: float | None = None
 
     async def run(self, plan: Plan, golden: GoldenSet | None, part: PartInfo) -> CycleRecord:
@@ -144,6 +147,13 @@ class RecipeEngine:
                         self.camera.capture(), self.robot.actual_pose()
                     )
                     rec.frame, rec.tcp_pose = frame, pose
+                    key = (frame.sequence, frame.exposure_start_s)
+                    last, self._last_frame = self._last_frame, key
+                    if last is not None and key[0] <= last[0] and key[1] <= last[1]:
+                        # the contract says a frame is exposed after its trigger; one the camera
+                        # gave before (another pose, pattern or part) is never compared
+                        rec.frame = None
+                        rec.error = f"stale frame (sequence {key[0]} again): not compared"
                     rec.timings["capture_s"] = time.perf_counter() - tc
                     if self.last_pattern_s is not None:  # uploaded for this capture
                         rec.timings["pattern_s"], self.last_pattern_s = self.last_pattern_s, None
@@ -151,7 +161,9 @@ class RecipeEngine:
                 elif isinstance(step, Compare):
                     rec = records[step.capture]
                     if golden is None or rec.frame is None:
-                        rec.error = "no golden data" if golden is None else "no frame"
+                        rec.error = rec.error or (
+                            "no golden data" if golden is None else "no frame"
+                        )
                         continue
                     model = golden.models[step.capture]
                     compares[step.capture] = asyncio.create_task(
