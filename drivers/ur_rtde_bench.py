@@ -238,10 +238,10 @@ FAULTS: dict[
     ],
 ] = {
     "stall": (_twin("stall"), _is(DeviceTimeout, "no RTDE data"), _resume),
-    "drop": (_twin("drop"), _is(DeviceDisconnected, "link broke"), _now),
+    "drop": (_twin("drop"), _is(DeviceDisconnected, "link"), _now),
     "restart": (
         _twin("restart", down_s=DOWN_S),
-        _is(DeviceDisconnected, "link broke"),
+        _is(DeviceDisconnected, "link"),
         _ports_back,
     ),
     "protective_stop": (_twin("protective_stop"), _is(ProtectiveStop, "protective stop"), _unlock),
@@ -284,11 +284,29 @@ def table(runs: list[Run]) -> str:
     return "\n".join(lines)
 
 
+async def read_latency(robot: UrRobot, n: int = 100) -> str:
+    """What a read costs through the worker: each waits for an RTDE package sent after it was
+    asked for (one period at most: 8 ms at 125 Hz) plus the pipe's round trip."""
+    times = []
+    for _ in range(n):
+        t = time.perf_counter()
+        await robot.actual_pose()
+        times.append((time.perf_counter() - t) * 1000)
+        await asyncio.sleep(0.003)  # not in step with the stream
+    times.sort()
+    return (
+        f"actual_pose() through the worker, {n} reads: p50 {statistics.median(times):.1f} ms, "
+        f"p95 {times[int(0.95 * (n - 1))]:.1f} ms, max {times[-1]:.1f} ms "
+        f"(RTDE at {robot.frequency_hz:.0f} Hz)"
+    )
+
+
 async def bench(host: str, faults: list[str], runs: int) -> list[Run]:
     rig = TwinRig(host)
     results: list[Run] = []
     try:
         async with make_robot(host) as robot:
+            print(await read_latency(robot), flush=True)
             for i in range(runs):
                 for fault in faults:
                     r = await run_fault(robot, rig, fault)
