@@ -81,11 +81,16 @@ _JACOBIAN_STEP = 0.5  # finite-difference step in slope, as a fraction of m (a s
 class MaterialLike(Protocol):
     """What the physics needs of a material (sim.camera.scene.Material fits)."""
 
-    n: float
-    k: float
-    m: float
-    s: float
-    albedo: float
+    @property
+    def n(self) -> float: ...
+    @property
+    def k(self) -> float: ...
+    @property
+    def m(self) -> float: ...
+    @property
+    def s(self) -> float: ...
+    @property
+    def albedo(self) -> float: ...
 
 
 # ---------------------------------------------------------------------------------- the screen
@@ -144,6 +149,14 @@ class ScreenSource:
         if cached is None:
             cached = hashlib.sha256(self.image.tobytes()).hexdigest()[:16]
             object.__setattr__(self, "_image_hash", cached)
+        return cached
+
+    def mips(self) -> ScreenMips:
+        """The image's blur stack (:class:`ScreenMips`), built once per screen object."""
+        cached = self.__dict__.get("_mips")
+        if cached is None:
+            cached = ScreenMips(self.image)
+            object.__setattr__(self, "_mips", cached)
         return cached
 
     def texel(self, uv: NDArray) -> NDArray:
@@ -374,13 +387,14 @@ class ScreenMips:
     blurs (layer k: sigma ``STACK_SIGMA0 x STACK_RATIO^k`` base texels) of the image
     box-resampled to power-of-two sizes of at most ``max_px`` a side, every layer at that
     resolution, up to a sigma of the larger side (padding included). In GL it is one 3D texture (linear in all
-    three axes, clamp to edge), so a look-up at a fractional layer is one trilinear fetch.
+    three axes, a black border in x and y), so a look-up at a fractional layer is one trilinear fetch.
 
     Not a mip pyramid: a pyramid blends blurs an octave apart, and the blend of a Gaussian with
     one twice as wide is far from a Gaussian (a 60 mm stripe pattern under an 11 mm lobe came out
     with 1.3 x the contrast, 10-13 % of a white screen's reflection wrong); half an octave apart
     the blend is close. The image fills the middle half of the texture, dark around it (half its size a side),
-    so a look-up near or past an edge counts only the part of the lobe on the screen. ``sample`` is the trilinear look-up in float64; ``layer_for`` the fractional
+    so a look-up near or past an edge counts only the part of the lobe on the screen; beyond the
+    texture it is dark too (a black border, not a clamped edge). ``sample`` is the trilinear look-up in float64; ``layer_for`` the fractional
     layer whose blur has a given variance."""
 
     def __init__(self, image: NDArray, max_px: int = STACK_MAX_PX) -> None:
@@ -413,6 +427,7 @@ class ScreenMips:
             rows = np.tensordot(ay, small, axes=(1, 0))  # (H0, w, 3)
             layers.append(np.tensordot(rows, ax, axes=(1, 1)).transpose(0, 2, 1))
         self.layers = np.stack(layers)  # (K, H0, W0, 3)
+        self._bordered = np.pad(self.layers, ((0, 0), (1, 1), (1, 1), (0, 0)))
         self.size = (w0, h0)
 
     @property
@@ -440,21 +455,24 @@ class ScreenMips:
         return np.clip(k + f, 0, self.count - 1)
 
     def sample(self, uv: NDArray, layer: NDArray) -> NDArray:
-        """Trilinear look-up at uv (texel centres at (i + 0.5) / size) and a fractional layer."""
+        """Trilinear look-up at uv (texel centres at (i + 0.5) / size) and a fractional layer;
+        beyond the texture's edge it is dark (GL's CLAMP_TO_BORDER with a black border): a
+        mirrored ray that meets the screen's plane far outside the screen gets no light from
+        the clamped edge of a wide blur."""
         w, h = self.size
-        x = np.clip(uv[..., 0] * w - 0.5, 0, w - 1)
-        y = np.clip(uv[..., 1] * h - 0.5, 0, h - 1)
+        s = self._bordered
+        x = np.clip(uv[..., 0] * w + 0.5, 0, w + 1)  # +1: the border texel
+        y = np.clip(uv[..., 1] * h + 0.5, 0, h + 1)
         z = np.clip(layer, 0, self.count - 1)
-        x0, y0, z0 = (np.minimum(np.floor(a).astype(np.intp), n - 2 if n > 1 else 0)
-                      for a, n in ((x, w), (y, h), (z, self.count)))  # fmt: skip
+        x0 = np.minimum(np.floor(x).astype(np.intp), w)
+        y0 = np.minimum(np.floor(y).astype(np.intp), h)
+        z0 = np.minimum(np.floor(z).astype(np.intp), max(self.count - 2, 0))
         fx, fy, fz = ((a - a0)[..., None] for a, a0 in ((x, x0), (y, y0), (z, z0)))
-        x1, y1, z1 = (np.minimum(a0 + 1, n - 1)
-                      for a0, n in ((x0, w), (y0, h), (z0, self.count)))  # fmt: skip
-        s = self.layers
+        z1 = np.minimum(z0 + 1, self.count - 1)
 
         def plane(zz: NDArray) -> NDArray:
-            top = s[zz, y0, x0] * (1 - fx) + s[zz, y0, x1] * fx
-            bot = s[zz, y1, x0] * (1 - fx) + s[zz, y1, x1] * fx
+            top = s[zz, y0, x0] * (1 - fx) + s[zz, y0, x0 + 1] * fx
+            bot = s[zz, y0 + 1, x0] * (1 - fx) + s[zz, y0 + 1, x0 + 1] * fx
             return top * (1 - fy) + bot * fy
 
         return plane(z0) * (1 - fz) + plane(z1) * fz
@@ -508,11 +526,12 @@ def grid_means(image: NDArray, grid: int = DIFFUSE_GRID) -> NDArray:
 
 def lobe_footprint(
     points: NDArray, normals: NDArray, view_dirs: NDArray, screen: ScreenSource, m: float
-) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-    """The specular lobe on the screen: the mirror hit (..., 2) [mm, screen x-y], its covariance
-    (..., 2, 2) [mm^2], the distance [mm] and whether the mirrored ray reaches the emitting
-    plane. The covariance is (m^2 / 2) J J^T, J the hit's derivative with respect to the
-    microfacet slope (central differences of +-``_JACOBIAN_STEP`` m along two tangents)."""
+) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """The specular lobe on the screen, linearised at the mirror direction: the mirror hit
+    (..., 2) [mm, screen x-y], the hit's Jacobian (..., 2, 2) with respect to the microfacet
+    slope along the :func:`tangent_frame` tangents [mm per unit slope] (central differences of
+    +-``_JACOBIAN_STEP`` m), the covariance (m^2 / 2) J J^T [mm^2], the distance [mm] and
+    whether the mirrored ray (and its four neighbours) reach the emitting plane."""
     p, n, v = points, normals, view_dirs
     t1, t2 = tangent_frame(n)
     xy0, dist, front = _ray_screen(p, mirror_dirs(n, v), screen)
@@ -528,7 +547,7 @@ def lobe_footprint(
         cols.append((hits[0] - hits[1]) / (2 * eps))
     jac = np.stack(cols, axis=-1)  # (..., 2 screen, 2 slope)
     cov = 0.5 * m * m * np.einsum("...ik,...jk->...ij", jac, jac)
-    return xy0, cov, dist, front
+    return xy0, jac, cov, dist, front
 
 
 def _eig2(a: NDArray, b: NDArray, c: NDArray) -> tuple[NDArray, NDArray, NDArray]:
@@ -587,8 +606,60 @@ def filtered_lookup(
         for j in range(int(kk)):
             off = t[j][:, None] * e1[sel]  # texels
             acc += wt[j][:, None] * mips.sample(uv[sel] + off / np.array([w0, h0]), layer)
-        out[sel] = acc
+        # no spread left beyond the taps' own blur: the centre look-up (as the shader does)
+        flat = (sp < 1e-6)[:, None]
+        out[sel] = np.where(flat, mips.sample(uv[sel], layer), acc)
     return out
+
+
+def traced_lookup(
+    mips: ScreenMips,
+    points: NDArray,
+    normals: NDArray,
+    view_dirs: NDArray,
+    screen: ScreenSource,
+    m: float,
+    taps: int = MAX_TAPS,
+) -> tuple[NDArray, NDArray]:
+    """The screen's radiance (white = 1) under the specular lobe, and whether the mirrored ray
+    reaches the screen's plane. As :func:`filtered_lookup`, but each tap along the major axis is
+    a microfacet slope traced to the screen exactly (not a linear step on the screen): where the
+    mirrored ray meets the plane obliquely, far from the screen, the plane stretches the lobe
+    unevenly and a Gaussian on the plane would put ~5 x too much of it back on the screen
+    (measured on a sphere). Each tap is blurred as the minor axis, scaled by its distance."""
+    p, n, v = points, normals, view_dirs
+    xy0, jac, _, dist, front = lobe_footprint(p, n, v, screen, m)
+    tpm = mips.texels_per_mm(screen.size_mm)
+    jt = jac * np.array([tpm[0], -tpm[1]])[:, None]  # texels per unit slope (v runs down)
+    c1, c2 = jt[..., 0], jt[..., 1]
+    l1s, l2s, s1 = _eig2(_dot(c1, c1), _dot(c1, c2), _dot(c2, c2))  # slope-space axes
+    l1, l2 = 0.5 * m * m * l1s, 0.5 * m * m * l2s
+    s2 = np.sqrt(np.maximum(l2, STACK_SIGMA0**2))
+    spread = np.sqrt(np.maximum(l1 - s2 * s2, 0))
+    count, spacing, st = tap_layout(spread, s2, taps)
+    g1 = np.sqrt(np.maximum(l1s, 1e-300))  # texels per unit slope along s1
+    t1, t2 = tangent_frame(n)
+    out = np.zeros((len(p), 3))
+    for kk in np.unique(count):
+        sel = count == kk
+        layer0 = mips.layer_for(st[sel] ** 2)
+        uv0 = mips.texture_uv(_xy_to_uv(xy0[sel], screen))
+        sp = np.sqrt(np.maximum(l1[sel] - st[sel] ** 2, 0))
+        if kk == 1:
+            out[sel] = mips.sample(uv0, layer0)
+            continue
+        t, wt = tap_weights(int(kk), spacing[sel], sp)
+        acc = np.zeros((int(sel.sum()), 3))
+        for j in range(int(kk)):
+            slope = (t[j] / g1[sel])[:, None] * s1[sel]
+            h = _unit(n[sel] + slope[:, :1] * t1[sel] + slope[:, 1:] * t2[sel])
+            xy, dj, fj = _ray_screen(p[sel], mirror_dirs(h, v[sel]), screen)
+            blur = st[sel] * dj / np.maximum(dist[sel], 1e-9)
+            val = mips.sample(mips.texture_uv(_xy_to_uv(xy, screen)), mips.layer_for(blur**2))
+            acc += np.where(fj[:, None], wt[j][:, None] * val, 0.0)
+        flat = (sp < 1e-6)[:, None]
+        out[sel] = np.where(flat, mips.sample(uv0, layer0), acc)
+    return out, front
 
 
 def _form_factor_cells(p: NDArray, n: NDArray, screen: ScreenSource, grid: int) -> NDArray:
@@ -633,17 +704,13 @@ def prefiltered_radiance(
     parts: bool = False,
 ) -> Any:
     """Fast radiance (N, 3) towards the viewer (the module docstring says how, and where it
-    departs from :func:`reflected_radiance`). ``mips``: a prebuilt pyramid of the screen's image
-    (built here otherwise). ``parts=True`` returns (specular, diffuse) separately."""
+    departs from :func:`reflected_radiance`). ``mips``: a prebuilt blur stack of the screen's image
+    (the screen's own, built once, otherwise). ``parts=True`` returns (specular, diffuse) separately."""
     p, n, v = (np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in (points, normals, view_dirs))
     alb = _albedo(material, albedo, (len(p),)).reshape(-1)
-    mips = ScreenMips(screen.image) if mips is None else mips
+    mips = screen.mips() if mips is None else mips
     nv = _dot(n, v)
-    xy, cov, _, front = lobe_footprint(p, n, v, screen, float(material.m))
-    tpm = mips.texels_per_mm(screen.size_mm)
-    scale = np.array([tpm[0], -tpm[1]])  # mm -> base texels (v runs down)
-    cov_tex = cov * scale[:, None] * scale[None, :]
-    mean = filtered_lookup(mips, mips.texture_uv(_xy_to_uv(xy, screen)), cov_tex, taps)
+    mean, front = traced_lookup(mips, p, n, v, screen, float(material.m), taps)
     a = table_lookup(brdf_table(material, g), np.clip(nv, 0, 1))
     ok = front & (nv > 0)
     spec = np.where(ok[:, None], a[:, None] * mean, 0.0) * screen.radiance

@@ -6,6 +6,14 @@ defect profiles from :func:`sim.camera.plate.height_and_gradient` in each defect
 frame, the projector image integrated exactly (float64 summed-area table) over each
 sub-sample's footprint, and shadows by a ray from the point to the projector (the GL renderer
 uses a distance map instead, so the two differ only along shadow edges). float64 throughout.
+
+A scene lit by a pattern screen (``scene.screen``) is shaded by :mod:`sim.screen_reflection`:
+the reference integral (``screen_method="reference"``: ``Quality.lobe_samples`` x 4 lobe samples
+and as many points on the screen per sub-sample) or the fast prefiltered method
+(``screen_method="fast"``, what the GL renderer ports). The defects perturb the normal (and so
+the mirrored ray) and change the albedo exactly as under the projector. Neither renderer lets
+the part hide the screen from itself (no occlusion of reflected rays; Mitsuba has it, and
+``sim.camera.screen_bench`` measures what that costs on the emblem).
 """
 
 from __future__ import annotations
@@ -16,6 +24,7 @@ from numpy.typing import NDArray
 from trimesh.ray.ray_pyembree import RayMeshIntersector
 
 from sim import optics
+from sim import screen_reflection as sr
 from sim.camera import plate
 from sim.camera.mesh_scene import (
     SAME_SURFACE_COS,
@@ -57,8 +66,9 @@ def _directions(pose: NDArray, k: Intrinsics, ij: NDArray) -> NDArray:
 
 def to_projector(scene: MeshScene, p: NDArray) -> tuple[NDArray, NDArray]:
     """Projector image coordinates (..., 2) of part-frame points, and their depth z."""
-    pose = scene.projector.pose
-    k = scene.projector.intrinsics
+    proj = scene.the_projector()
+    pose = proj.pose
+    k = proj.intrinsics
     q = (p - pose[:3, 3]) @ pose[:3, :3]
     z = q[..., 2]
     zs = np.where(z > 1e-9, z, 1e-9)[..., None]
@@ -134,8 +144,19 @@ def perturbed_normals(
 class NumpyMeshRenderer:
     """The reference: ``render(scene)`` -> float32 (H, W, 3), ``face_ids(scene)`` -> int32."""
 
-    def __init__(self, quality: str | Quality = "standard") -> None:
+    def __init__(
+        self,
+        quality: str | Quality = "standard",
+        screen_method: str = "reference",
+        screen_samples: int | None = None,
+        seed: int = 0,
+    ) -> None:
         self.quality = resolve(quality)
+        if screen_method not in ("reference", "fast"):
+            raise ValueError(f"screen_method: 'reference' or 'fast', got {screen_method!r}")
+        self.screen_method = screen_method
+        self.screen_samples = screen_samples or 4 * self.quality.lobe_samples
+        self.seed = seed
 
     @staticmethod
     def _cast(part: MeshPart, origin: NDArray, dirs: NDArray) -> tuple[NDArray, NDArray, NDArray]:
@@ -178,8 +199,11 @@ class NumpyMeshRenderer:
             ns = _unit(np.einsum("ij,ijk->ik", bary, vn))
         else:
             ns = ng
+        if scene.screen is not None:
+            return self._shade_screen(scene, p, ng, ns)
+        proj = scene.the_projector()
         cam = scene.camera_pose[:3, 3]
-        proj_pos = scene.projector.pose[:3, 3]
+        proj_pos = proj.pose[:3, 3]
         view = _unit(cam - p)
         to_p = proj_pos - p
         dist = np.linalg.norm(to_p, axis=-1)
@@ -188,7 +212,7 @@ class NumpyMeshRenderer:
         ok = (_dot(ng, view) > 0) & (_dot(ng, light_dir) > 0) & (z > 0)
         ok &= ~self._shadowed(part, p, ng, light_dir, dist)
         normal, colour = perturbed_normals(part, p, ng, ns)
-        pimg = ProjectorImage(scene.projector.image)
+        pimg = ProjectorImage(proj.image)
         if self.quality.prefilter:
             light = pimg.box(uv, self._footprint(scene, p, ng, ij, n))
         else:
@@ -199,9 +223,27 @@ class NumpyMeshRenderer:
             normal, light_dir, view, n=m.n, k=m.k, m=m.m, s=m.s, albedo=albedo, g=scene.g
         )
         cos = np.maximum(_dot(normal, light_dir), 0)
-        gain = scene.irradiance * scene.projector.brightness * scene.exposure
+        gain = scene.irradiance * proj.brightness * scene.exposure
         e = gain * (scene.reference_mm / dist) ** 2
         return np.where(ok[:, None], (f * cos * e)[:, None] * light, 0.0)
+
+    def _shade_screen(self, scene: MeshScene, p: NDArray, ng: NDArray, ns: NDArray) -> NDArray:
+        """Radiance x exposure of sub-samples lit by the scene's screen (seen in reflection)."""
+        part, screen = scene.part, scene.screen
+        assert screen is not None
+        view = _unit(scene.camera_pose[:3, 3] - p)
+        normal, colour = perturbed_normals(part, p, ng, ns)
+        m = part.material
+        albedo = np.where(colour, m.defect_albedo, m.albedo)
+        if self.screen_method == "fast":
+            rad = sr.prefiltered_radiance(p, normal, view, screen, m, albedo=albedo, g=scene.g)
+        else:
+            rad = sr.reflected_radiance(
+                p, normal, view, screen, m, self.screen_samples, albedo=albedo, g=scene.g,
+                seed=self.seed,
+            )  # fmt: skip
+        seen = (_dot(ng, view) > 0)[:, None]
+        return np.where(seen, rad * scene.exposure, 0.0)
 
     @staticmethod
     def _shadowed(part: MeshPart, p: NDArray, ng: NDArray, to_l: NDArray, dist: NDArray):

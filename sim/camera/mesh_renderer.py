@@ -16,6 +16,11 @@ One image is three kinds of pass:
    :mod:`sim.camera.mesh_reference`);
 3. optionally a face-id pass (face index per pixel centre, -1 where no part is seen).
 
+A scene lit by a pattern screen (``scene.screen``) has no distance map: its camera pass runs
+shaders/mesh_screen_frag.glsl, the port of :func:`sim.screen_reflection.prefiltered_radiance`,
+with the screen's blur stack as a 3D float texture (built once per image, the last few kept)
+and the lobe's albedo table and the screen's cell means as uniforms (mesh_screen_gl.py).
+
 Not thread-safe: use one renderer from one thread (the camera twin gives it its own worker).
 """
 
@@ -39,12 +44,13 @@ from sim.camera.mesh_gl_data import (
     shadow_intrinsics,
 )
 from sim.camera.mesh_scene import Intrinsics, MeshPart, MeshScene, defect_table
+from sim.camera.mesh_screen_gl import ScreenUploads, UniformArray
 from sim.camera.quality import Quality, resolve
 
 MAX_TILE_PX = 2048
 MAX_DEFECTS = 64
 IMAGE_TABLES_KEPT = 4
-_UNIT_IMAGE, _UNIT_SAT, _UNIT_SHADOW = 0, 1, 2
+_UNIT_IMAGE, _UNIT_SAT, _UNIT_SHADOW, _UNIT_STACK = 0, 1, 2, 3
 
 
 @dataclass
@@ -82,6 +88,7 @@ class MeshRenderer:
         self._shadow_key: tuple[Any, ...] | None = None
         self._shadow_intr: Intrinsics | None = None
         self._targets: dict[str, _Target] = {}
+        self._screen = ScreenUploads()
 
     # ------------------------------------------------------------------------------ lifecycle
 
@@ -104,7 +111,7 @@ class MeshRenderer:
         self._cache = glctx.make_program_cache()
         self._vao = GL.glGenVertexArrays(1)
         self._vbo = GL.glGenBuffers(1)
-        for unit in (_UNIT_IMAGE, _UNIT_SAT, _UNIT_SHADOW):
+        for unit in (_UNIT_IMAGE, _UNIT_SAT, _UNIT_SHADOW, _UNIT_STACK):
             self._textures[unit] = GL.glGenTextures(1)
 
     def close(self) -> None:
@@ -130,6 +137,7 @@ class MeshRenderer:
         self._targets = {}
         self._textures = {}
         self._mesh_key = self._image_key = self._shadow_key = None
+        self._screen.forget()
 
     def _make_current(self) -> None:
         """Make our context current; if it died (pyrender's ``delete_context`` elsewhere in the
@@ -187,11 +195,12 @@ class MeshRenderer:
         gl.glTexImage2D(gl.GL_TEXTURE_2D, 0, internal, w, h, 0, fmt, gl.GL_FLOAT, data)
 
     def _upload_image(self, scene: MeshScene) -> None:
-        key = scene.projector.image_hash()
+        proj = scene.the_projector()
+        key = proj.image_hash()
         if key == self._image_key:
             return
         gl = self._gl
-        tables = self._tables.pop(key, None) or image_tables(scene.projector.image)
+        tables = self._tables.pop(key, None) or image_tables(proj.image)
         self._tables[key] = tables  # most recent last
         while len(self._tables) > IMAGE_TABLES_KEPT:
             self._tables.pop(next(iter(self._tables)))
@@ -245,6 +254,13 @@ class MeshRenderer:
             loc = gl.glGetUniformLocation(pid, name)
             if loc == -1:
                 continue
+            if isinstance(value, UniformArray):
+                data = np.ascontiguousarray(value.data, np.float32)
+                if value.kind == "vec3":
+                    gl.glUniform3fv(loc, len(data), data)
+                else:
+                    gl.glUniform1fv(loc, data.size, data.ravel())
+                continue
             a = np.asarray(value)
             if a.dtype.kind == "i" or isinstance(value, int):
                 ints = a.astype(np.int32).ravel()
@@ -288,7 +304,7 @@ class MeshRenderer:
         return out[::-1]  # image row 0 at the top
 
     def _shadow_pass(self, scene: MeshScene) -> None:
-        p = scene.projector
+        p = scene.the_projector()
         key = (self._mesh_key, p.pose.tobytes(), p.intrinsics)
         if key == self._shadow_key:
             return
@@ -315,11 +331,32 @@ class MeshRenderer:
                 f"at most {MAX_DEFECTS} defects per part, got {len(scene.part.defects)}"
             )
         self._upload_mesh(scene.part)
+        if scene.screen is not None:
+            self._screen.upload(self._gl, self._textures[_UNIT_STACK], _UNIT_STACK, scene.screen)
+            return
         self._upload_image(scene)
         self._shadow_pass(scene)
 
+    def _defect_uniforms(self, scene: MeshScene) -> dict[str, Any]:
+        m = scene.part.material
+        table = np.zeros((4 * MAX_DEFECTS, 4), np.float32)
+        d = defect_table(scene.part).reshape(-1, 4)
+        table[: len(d)] = d
+        return {
+            "u_cam_pos": scene.camera_pose[:3, 3],
+            "u_mat": (m.n, m.k, m.m, m.s),
+            "u_albedo": (m.albedo, m.defect_albedo),
+            "u_ndefects": len(scene.part.defects),
+            "u_defects": table,
+        }
+
     def _scene_uniforms(self, scene: MeshScene) -> dict[str, Any]:
-        p = scene.projector
+        if scene.screen is not None:
+            return {
+                **self._defect_uniforms(scene),
+                **self._screen.uniforms(scene, _UNIT_STACK),
+            }
+        p = scene.the_projector()
         pk = p.intrinsics
         sk = self._shadow_intr
         assert sk is not None
@@ -356,11 +393,15 @@ class MeshRenderer:
         q = self.quality
         n = q.supersample
         defines: dict[str, Any] = {"MESH_MAX_DEFECTS": MAX_DEFECTS}
-        if q.prefilter:
-            defines["MESH_PREFILTER"] = 1
-        if scene.g == "smith":
-            defines["G_SMITH"] = 1
-        prog = self._program("mesh_camera_frag.glsl", defines)
+        if scene.screen is not None:
+            defines.update(self._screen.defines())
+            prog = self._program("mesh_screen_frag.glsl", defines)
+        else:
+            if q.prefilter:
+                defines["MESH_PREFILTER"] = 1
+            if scene.g == "smith":
+                defines["G_SMITH"] = 1
+            prog = self._program("mesh_camera_frag.glsl", defines)
         uniforms = self._scene_uniforms(scene)
         intr = scene.intrinsics
         near, far = depth_range(scene.part, scene.camera_pose)

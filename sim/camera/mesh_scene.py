@@ -1,4 +1,5 @@
-"""The description of one cell view: a mesh part under the projector, seen by the camera.
+"""The description of one cell view: a mesh part under the projector (or a pattern screen seen in
+reflection), seen by the camera.
 
 Everything that decides an image of the cell camera twin is in one frozen, JSON-serialisable
 :class:`MeshScene`, so the GL renderer and the numpy reference render the same thing, the twin
@@ -14,6 +15,10 @@ Frames and conventions (docs/camera-twin.md has the details):
 - The projector is a pinhole too: its image (linear RGB, row 0 at the top) is cast along its
   rays; the irradiance on a surface facing it at ``reference_mm`` is ``irradiance x brightness x
   image value``, falling off with the inverse square of the distance, times cos(incidence).
+- Or the light is a pattern screen seen in reflection (:class:`sim.screen_reflection.ScreenSource`:
+  its pose, size, image and the radiance of a white pixel, ``screen``); a scene has one source,
+  the projector or the screen. A projector scene serialises and hashes exactly as before the
+  screen existed (no ``screen`` key).
 - The part and its defects are in :mod:`sim.camera.mesh_part` (re-exported here).
 """
 
@@ -43,6 +48,7 @@ from sim.camera.mesh_part import (
     plate_defect,
     plate_part,
 )
+from sim.screen_reflection import ScreenSource
 
 __all__ = [
     "MESH_DEFECT_KINDS",
@@ -54,6 +60,7 @@ __all__ = [
     "MeshPart",
     "MeshScene",
     "Projector",
+    "ScreenSource",
     "defect_frame",
     "defect_table",
     "load_part",
@@ -189,22 +196,25 @@ def uniform_image(width_px: int = 64, height_px: int = 64, value: float = 1.0) -
 
 @dataclass(frozen=True, eq=False)
 class MeshScene:
-    """One view of the cell: part, camera (intrinsics + pose), projector, exposure.
+    """One view of the cell: part, camera (intrinsics + pose), one light, exposure.
 
-    ``irradiance`` is the irradiance [sensor units before exposure] on a surface facing the
-    projector at ``reference_mm`` under a full-white image at full brightness; ``exposure`` scales
-    radiance to sensor full scale (1.0 = saturation), as in :class:`sim.camera.scene.Scene`.
+    The light is ``projector`` or ``screen`` (exactly one). ``irradiance`` is the irradiance
+    [sensor units before exposure] on a surface facing the projector at ``reference_mm`` under a
+    full-white image at full brightness (projector only; a screen carries its own radiance);
+    ``exposure`` scales radiance to sensor full scale (1.0 = saturation), as in
+    :class:`sim.camera.scene.Scene`.
     """
 
     part: MeshPart
     intrinsics: Intrinsics
     camera_pose: np.ndarray
-    projector: Projector
+    projector: Projector | None
     irradiance: float = 1.0
     exposure: float = 1.0
     reference_mm: float = 300.0
     g: Literal["v-cavity", "smith"] = "v-cavity"
     extra: dict[str, Any] = field(default_factory=dict)
+    screen: ScreenSource | None = None
 
     def __post_init__(self) -> None:
         pose = _readonly(self.camera_pose)
@@ -212,6 +222,18 @@ class MeshScene:
         object.__setattr__(self, "camera_pose", pose)
         if not self.reference_mm > 0 or self.irradiance < 0 or self.exposure < 0:
             raise ValueError("irradiance, exposure >= 0 and reference_mm > 0 expected")
+        if (self.projector is None) == (self.screen is None):
+            raise ValueError("a mesh scene has one light: a projector or a screen")
+
+    @property
+    def lit_by_screen(self) -> bool:
+        return self.screen is not None
+
+    def the_projector(self) -> Projector:
+        """The projector (a ValueError for a screen-lit scene)."""
+        if self.projector is None:
+            raise ValueError("this scene is lit by a screen, not a projector")
+        return self.projector
 
     def with_(self, **changes: Any) -> MeshScene:
         return replace(self, **changes)
@@ -219,11 +241,13 @@ class MeshScene:
     def to_dict(self, arrays: bool = True) -> dict[str, Any]:
         """JSON-ready; ``arrays=False`` puts hashes in place of the mesh and the image."""
         p = self.projector
-        return {
+        d: dict[str, Any] = {
             "part": self.part.to_dict(arrays),
             "intrinsics": self.intrinsics.__dict__,
             "camera_pose": self.camera_pose.tolist(),
-            "projector": {
+            "projector": None
+            if p is None
+            else {
                 "pose": p.pose.tolist(),
                 "image": _encode(p.image) if arrays else p.image_hash(),
                 "throw": p.throw,
@@ -239,25 +263,49 @@ class MeshScene:
             "g": self.g,
             "extra": self.extra,
         }
+        s = self.screen
+        if s is not None:  # absent for a projector scene: its hash stays what it was
+            d["screen"] = {
+                "pose": s.pose.tolist(),
+                "size_mm": list(s.size_mm),
+                "image": _encode(s.image) if arrays else s.image_hash(),
+                "radiance": s.radiance,
+                "image_key": s.image_key,
+            }
+        return d
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> MeshScene:
-        p = dict(d["projector"])
-        p["pose"] = np.array(p["pose"])
-        p["image"] = _decode(p["image"])
+        projector = None
+        if d.get("projector") is not None:
+            p = dict(d["projector"])
+            p["pose"] = np.array(p["pose"])
+            p["image"] = _decode(p["image"])
+            projector = Projector(**p)
+        screen = None
+        if d.get("screen") is not None:
+            s = d["screen"]
+            screen = ScreenSource(
+                pose=np.array(s["pose"]),
+                size_mm=(float(s["size_mm"][0]), float(s["size_mm"][1])),
+                image=_decode(s["image"]),
+                radiance=float(s["radiance"]),
+                image_key=s.get("image_key"),
+            )
         return MeshScene(
             part=MeshPart.from_dict(d["part"]),
             intrinsics=Intrinsics(**d["intrinsics"]),
             camera_pose=np.array(d["camera_pose"]),
-            projector=Projector(**p),
+            projector=projector,
             irradiance=float(d["irradiance"]),
             exposure=float(d["exposure"]),
             reference_mm=float(d["reference_mm"]),
             g=d["g"],
             extra=dict(d.get("extra", {})),
+            screen=screen,
         )
 
     @staticmethod
@@ -268,6 +316,8 @@ class MeshScene:
         """A short hash of everything that decides the image (for a frame's metadata); the
         mesh and the projector image enter through their own hashes, so it stays cheap."""
         d = self.to_dict(arrays=False)
-        d["projector"].pop("image_key", None)
+        for light in ("projector", "screen"):
+            if d.get(light) is not None:
+                d[light].pop("image_key", None)
         text = json.dumps(d, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]

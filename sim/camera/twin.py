@@ -334,7 +334,7 @@ class SimCamera(DeviceBase):
                     "trigger_s": trigger_s,
                     "camera_pose_part_mm": np.asarray(pose, dtype=np.float64).tolist(),
                     "placement_part_mm": self.placement.tolist(),
-                    "projector_pose_part_mm": scene.projector.pose.tolist(),
+                    "projector_pose_part_mm": (scene.screen or scene.the_projector()).pose.tolist(),
                     "display_sequence": view.sequence,
                     "brightness": view.brightness,
                     "scene_hash": scene.scene_hash(),

@@ -1,0 +1,112 @@
+"""What the mesh renderer's screen pass is fed (shaders/mesh_screen_frag.glsl): the screen's blur
+stack as a 3D float texture, the lobe's albedo table, the screen's cell corners and means, its
+frame; all computed by :mod:`sim.screen_reflection`, so the shader and the numpy fast method read
+the same numbers."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sim import screen_reflection as sr
+from sim.camera.mesh_scene import MeshScene
+
+STACKS_KEPT = 4  # a recipe that alternates pattern phases shows a few images a cycle
+
+
+@dataclass(frozen=True)
+class UniformArray:
+    """A uniform array the generic setter cannot infer: ``kind`` "float" or "vec3"."""
+
+    kind: str
+    data: np.ndarray
+
+
+def screen_corners(screen: sr.ScreenSource, grid: int) -> np.ndarray:
+    """((grid + 1)^2, 3) corners of the screen's cells in the part frame, row 0 at the top
+    (the order of sim.screen_reflection's form factors)."""
+    w, h = screen.size_mm
+    ex, ey, _ = screen.axes
+    xs = (np.arange(grid + 1) / grid - 0.5) * w
+    ys = (0.5 - np.arange(grid + 1) / grid) * h
+    c = screen.centre + xs[None, :, None] * ex + ys[:, None, None] * ey
+    return c.reshape(-1, 3)
+
+
+class ScreenUploads:
+    """The screen's GL state for one renderer: which stack is on the texture unit, and the
+    stacks of the last few images (building one costs ~0.3-0.9 s, uploading one ~20 ms)."""
+
+    def __init__(self) -> None:
+        self._stacks: dict[str, sr.ScreenMips] = {}
+        self._key: str | None = None
+
+    def forget(self) -> None:
+        self._key = None
+
+    def stack(self, screen: sr.ScreenSource) -> sr.ScreenMips:
+        key = screen.image_hash()
+        mips = self._stacks.pop(key, None) or screen.mips()
+        self._stacks[key] = mips  # most recent last
+        while len(self._stacks) > STACKS_KEPT:
+            self._stacks.pop(next(iter(self._stacks)))
+        return mips
+
+    def upload(self, gl: Any, texture: Any, unit: int, screen: sr.ScreenSource) -> None:
+        key = screen.image_hash()
+        mips = self.stack(screen)
+        if key == self._key:
+            return
+        data = np.ascontiguousarray(mips.layers, dtype=np.float32)  # (K, H, W, 3)
+        depth, h, w = data.shape[:3]
+        gl.glActiveTexture(gl.GL_TEXTURE0 + unit)
+        gl.glBindTexture(gl.GL_TEXTURE_3D, texture)
+        for pname, value in (
+            (gl.GL_TEXTURE_MIN_FILTER, gl.GL_LINEAR),
+            (gl.GL_TEXTURE_MAG_FILTER, gl.GL_LINEAR),
+            (gl.GL_TEXTURE_WRAP_S, gl.GL_CLAMP_TO_BORDER),
+            (gl.GL_TEXTURE_WRAP_T, gl.GL_CLAMP_TO_BORDER),
+            (gl.GL_TEXTURE_WRAP_R, gl.GL_CLAMP_TO_EDGE),
+        ):
+            gl.glTexParameteri(gl.GL_TEXTURE_3D, pname, value)
+        gl.glTexParameterfv(gl.GL_TEXTURE_3D, gl.GL_TEXTURE_BORDER_COLOR, [0.0, 0.0, 0.0, 0.0])
+        gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 4)
+        gl.glTexImage3D(
+            gl.GL_TEXTURE_3D, 0, gl.GL_RGB32F, w, h, depth, 0, gl.GL_RGB, gl.GL_FLOAT, data
+        )
+        self._key = key
+
+    @staticmethod
+    def defines() -> dict[str, Any]:
+        return {
+            "SCR_TAPS": sr.MAX_TAPS,
+            "SCR_GRID": sr.DIFFUSE_GRID,
+            "SCR_BINS": sr.BRDF_TABLE_BINS,
+        }
+
+    def uniforms(self, scene: MeshScene, unit: int) -> dict[str, Any]:
+        screen = scene.screen
+        assert screen is not None
+        mips = self.stack(screen)
+        ex, ey, ez = screen.axes
+        m = scene.part.material
+        table = sr.brdf_table(m, scene.g, sr.BRDF_TABLE_BINS)
+        means = sr.grid_means(screen.image, sr.DIFFUSE_GRID).reshape(-1, 3)
+        return {
+            "u_scr_pos": screen.centre,
+            "u_scr_x": ex,
+            "u_scr_y": ey,
+            "u_scr_z": ez,
+            "u_scr_size": np.asarray(screen.size_mm, np.float64),
+            "u_scr_tpm": mips.texels_per_mm(screen.size_mm),
+            "u_scr_tex": np.asarray(mips.size, np.float64),
+            "u_scr_layers": float(mips.count),
+            "u_scr_sigma0": sr.STACK_SIGMA0,
+            "u_scr_stack": unit,
+            "u_scr_gain": screen.radiance * scene.exposure,
+            "u_scr_table": UniformArray("float", table),
+            "u_scr_corners": UniformArray("vec3", screen_corners(screen, sr.DIFFUSE_GRID)),
+            "u_scr_means": UniformArray("vec3", means),
+        }
