@@ -56,6 +56,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "sim.study.bench",
     "sim.camera.cli_render",
     "cell.cli.plan",
+    "cell.cli.design",
     "cell.cli.recipe",
     "sim.robot.cli",
 )

@@ -66,6 +66,7 @@ class Plan:
     seconds: dict[str, float] = field(default_factory=dict)
     physics: PairRule | None = None  # the physics rule, where it decided admissibility
     rule: str = "study"  # physics | study | paper
+    exposures: list[int] = field(default_factory=list)  # per capture: sources it fires
 
     @property
     def label(self) -> str:
@@ -112,6 +113,7 @@ def make_plan(
     *,
     physics: PairRule | None = None,
     rule: str | None = None,
+    more_lights: Sequence[Rig] = (),
 ) -> Plan:
     """Plan with the physics rule where given, else the study's map: ``rule="paper"`` takes
     the map as the paper does (averaged over the lighting angles, the light not required)."""
@@ -130,6 +132,15 @@ def make_plan(
 
     t0 = time.perf_counter()
     vis = evaluate(part, views, rig, success, s.chi, physics, need_lit=rule != "paper")
+    per_light = [vis.inspected.copy()]
+    for other in more_lights:  # each source its own exposure: a face needs one that shows it
+        v2 = evaluate(part, views, other, success, s.chi, physics, need_lit=rule != "paper")
+        per_light.append(v2.inspected.copy())
+        vis.lit |= v2.lit
+        vis.admissible |= v2.admissible
+        vis.inspected |= v2.inspected
+        if vis.success is not None and v2.success is not None:
+            vis.success = np.fmax(vis.success, v2.success)
     t["visibility_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -153,9 +164,14 @@ def make_plan(
     t["ordering_s"] = time.perf_counter() - t0
 
     rows, owner, claimed = _rows(part, rig, vis, order, order_local, cost)
+    # the exposures a pose takes: one per source that inspects a face the pose is credited with
+    exposures = [
+        sum(bool(m[c, faces].any()) for m in per_light) if len(faces) else 1
+        for c, faces in zip(order, claimed, strict=True)
+    ]
     return Plan(
         part, rig, success, s, views, unreachable, vis, problem, bnb, greedy, optimum,
-        order, tour_s, rows, owner, claimed, t, physics, rule,
+        order, tour_s, rows, owner, claimed, t, physics, rule, exposures,
     )  # fmt: skip
 
 

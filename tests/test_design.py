@@ -1,0 +1,69 @@
+"""`cell design` on a small part: every layout planned alike, the unmodellable refused with
+the reason, the table and pictures written."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+import trimesh
+
+from cell.cli import main
+from cell.planning import design
+
+TOOL = "recipes/layouts/tool-projector.yaml"
+SCREEN = "recipes/layouts/tool-screen.yaml"
+
+
+@pytest.fixture(scope="module")
+def small_part(tmp_path_factory):
+    d = tmp_path_factory.mktemp("part")
+    block = trimesh.creation.box(extents=(30.0, 30.0, 4.0))
+    block.apply_translation((0, 0, 2.0))
+    path = d / "block.stl"
+    block.subdivide().export(path)
+    return path
+
+
+def test_design_plans_each_layout_and_says_why_one_cannot_be(tmp_path, capsys, small_part):
+    two = tmp_path / "two.yaml"
+    two.write_text(
+        "name: two-fixed\nlights:\n"
+        "  - {name: a, kind: projector, resolution_px: [1920, 1080], "
+        "mount: {at: cell, pose_base: [0.15, -0.45, 0.4, 3.1416, 0, 0]}}\n"
+        "  - {name: b, kind: projector, resolution_px: [1920, 1080], "
+        "mount: {at: cell, pose_base: [-0.15, -0.45, 0.4, 3.1416, 0, 0]}}\n"
+    )
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    out = tmp_path / "design"
+    args = ["design", str(small_part), "--layouts", TOOL, SCREEN, str(two), "--out", str(out)]
+    args += ["--no-robot", "--step-deg", "40", "--time-limit-s", "10", "--no-progress"]
+    assert main(args) == 0
+    rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["layouts"]
+    by = {r["layout"]: r for r in rows}
+    assert set(by) == {"tool-projector", "tool-screen", "two-fixed"}
+    assert by["tool-screen"]["poses"] is None and "not modelled" in by["tool-screen"]["limits"]
+    for name in ("tool-projector", "two-fixed"):
+        r = by[name]
+        assert r["poses"] >= 1 and r["exposures"] >= r["poses"]
+        assert 0 < r["claimed_pct"] <= r["reachable_pct"] + 1e-9
+        assert r["cycle_s"] > 0
+        assert (out / f"{name}.plan.png").stat().st_size > 0
+    assert by["two-fixed"]["exposures"] <= 2 * by["two-fixed"]["poses"]
+    assert (out / "coverage.png").stat().st_size > 0
+    assert "| tool-screen |" in (out / "design.md").read_text()
+
+
+def test_a_bad_layout_is_refused_naming_the_field(tmp_path, capsys, small_part):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nexposure_us: -3\nlights: []\n")
+    with pytest.raises(design.LayoutError, match="exposure_us"):
+        design.load_layout(bad)
+    args = ["design", str(small_part), "--layouts", str(bad), "--out", str(tmp_path / "o")]
+    assert main(args) == 2
+    assert "exposure_us" in capsys.readouterr().err
+
+
+def test_cycle_time_counts_moves_and_exposures():
+    assert design.cycle_s(10.0, 4, 41700) == pytest.approx(10.0 + 4 * (0.0417 + 0.083))
