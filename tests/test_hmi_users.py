@@ -92,3 +92,14 @@ def test_the_last_enabled_admin_cannot_be_disabled(tmp_path):
     assert users.authenticate("ada", PASSWORD) is None  # disabled: no login
     with pytest.raises(UserError, match="last enabled admin"):
         users.set_enabled("bo", False)
+
+
+def test_cell_users_list_marks_a_disabled_user(tmp_path, capsys):
+    from cell.cli import main
+
+    users = UserStore.in_data_dir(tmp_path)
+    users.add("ada", Role.ADMIN, PASSWORD)
+    users.add("olga", Role.OPERATOR, PASSWORD)
+    users.set_enabled("olga", False)
+    assert main(["users", "list", "--data", str(tmp_path)]) == 0
+    assert capsys.readouterr().out.splitlines() == ["ada\tadmin", "olga\toperator\tdisabled"]

@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     store = UserStore.in_data_dir(data_dir)
     if args.users_action == "list":
         for user in store.users().values():
-            print(f"{user.name}\t{user.role.value}")
+            print(f"{user.name}\t{user.role.value}" + ("\tdisabled" if user.disabled else ""))
         return 0
     password = sys.stdin.readline().rstrip("\r\n")
     try:
