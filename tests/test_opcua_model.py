@@ -13,15 +13,17 @@ from typing import Any
 
 import pytest
 from asyncua import Client, Node, ua
-from fakes import run_part
+from fakes import FakePlc, ScriptedInspector, run_part
 from test_opcua_server import Handler, client, controller, eventually, settle
 
+from cell.clock import ManualClock
+from cell.config import CellSettings
 from cell.controller import CellController
 from cell.hmi.audit import AuditLog
 from cell.hmi.users import Role, UserStore
 from cell.opcua import NAMESPACE, OpcUaServer, hmi_authenticator
 from cell.packml import Command, State
-from cell.status import AlarmCode, Verdict
+from cell.status import AlarmCode, CellStatus, Verdict
 
 PACKML = "http://opcfoundation.org/UA/PackML/"
 PASSWORD = "op-secret-1"
@@ -247,7 +249,16 @@ async def test_set_unit_mode_and_machine_speed_accepted_or_refused_with_the_code
 
 async def test_admin_times_counts_and_the_recipe_in_status(tmp_path):
     clock = Clock()
-    plc, ctl = controller(Verdict.NOK, auto_start=True)
+    plc = FakePlc()
+    ctl = CellController(
+        plc,
+        ScriptedInspector(Verdict.NOK),
+        CellStatus(),
+        ManualClock(),
+        CellSettings(scan_period_s=0.01),
+        auto_start=True,
+        recipe_info=lambda rid: ("emblem-demo", 3),  # the recipe book's name and version
+    )
     async with serving(ctl, tmp_path, clock) as server, client(server.url) as c:
         sp = await spec_of(c)
         await settle(ctl)
@@ -274,6 +285,12 @@ async def test_admin_times_counts_and_the_recipe_in_status(tmp_path):
         assert sum(d.Count for d in defective) == 1
         [product] = await (await sp("Status", "Product")).read_value()
         assert product.ProductID == 1
+        cell = c.get_node
+        assert await cell(ua.NodeId("PackML.Status.RecipeId", sp.cidx)).read_value() == 1
+        assert (
+            await cell(ua.NodeId("PackML.Status.RecipeName", sp.cidx)).read_value() == "emblem-demo"
+        )
+        assert await cell(ua.NodeId("PackML.Status.RecipeVersion", sp.cidx)).read_value() == "3"
         # The door: Admin.StopReason and Admin.Alarm carry it as PackMLAlarmDataType.
         plc.set(door_closed=False)
         await settle(ctl)
@@ -415,3 +432,51 @@ async def test_malformed_condition_and_model_calls_change_nothing(tmp_path):
         await settle(ctl)
         assert ctl.packml.state is State.EXECUTE
         assert plc.outputs.cell_ready
+
+
+async def test_a_cleared_unacknowledged_alarm_stays_a_condition_until_acknowledged(tmp_path):
+    """ISA-18.2 as the HMI keeps it: an alarm a reset cleared before anyone acknowledged it is
+    inactive, unacknowledged and retained; acknowledging it over OPC UA (through the
+    controller's one path) closes it for every face, and an acknowledgement on another face
+    shows who made it."""
+    plc, ctl = controller(auto_start=True)
+    async with serving(ctl, tmp_path, Clock()) as server, client(server.url, "op") as c:
+        cidx = await c.get_namespace_index(NAMESPACE)
+        handler = Handler()
+        sub = await c.create_subscription(20, handler)
+        await sub.subscribe_events(
+            c.get_node(ua.NodeId("PackML", cidx)), c.get_node(ua.NodeId(O.AlarmConditionType))
+        )
+        ctl.request(Command.RESET)
+        await settle(ctl)
+        plc.set(door_closed=False)
+        await settle(ctl)
+        plc.set(door_closed=True)
+        for command in (Command.STOP, Command.RESET):
+            ctl.request(command)
+            await settle(ctl)
+        [left] = ctl.status.snapshot().cleared_unacked
+        assert left.code is AlarmCode.DOOR_OPEN
+        door = [e for e in handler.events if e.ConditionName == "DOOR_OPEN"]
+        await eventually(lambda: getattr(handler.events[-1], "ActiveState/Id") is False)
+        last = handler.events[-1]
+        assert (getattr(last, "AckedState/Id"), last.Retain) == (False, True)
+        cond = c.get_node(ua.NodeId("PackML.Alarms.DOOR_OPEN", cidx))
+        await cond.call_method(
+            ua.NodeId(O.AcknowledgeableConditionType_Acknowledge),
+            ua.Variant(last.EventId, ua.VariantType.ByteString),
+            ua.LocalizedText("seen late"),
+        )
+        assert ctl.status.snapshot().cleared_unacked == ()
+        [entry] = [a for a in ctl.status.alarm_history() if a.code is AlarmCode.DOOR_OPEN]
+        assert entry.acknowledged_by == "opcua:op"
+        await eventually(lambda: getattr(handler.events[-1], "AckedState/Id") is True)
+        assert handler.events[-1].ClientUserId == "op"
+        assert door  # it was raised as a condition first
+        # Acknowledged in another face: the condition says by whom.
+        plc.set(estop_ok=False)
+        await settle(ctl)
+        await eventually(lambda: handler.events[-1].ConditionName == "ESTOP")
+        ctl.acknowledge([AlarmCode.ESTOP], "hmi:alice")
+        await eventually(lambda: getattr(handler.events[-1], "AckedState/Id") is True)
+        assert handler.events[-1].ClientUserId == "hmi:alice"

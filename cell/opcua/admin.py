@@ -9,7 +9,6 @@ mode (Produce), so only that row of the [mode][state] arrays ever counts.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Any
@@ -18,7 +17,7 @@ from asyncua import ua
 
 from cell.hmi.alarms import priority_of
 from cell.packml import State
-from cell.status import Alarm, AlarmCode, PartResult, StatusSnapshot
+from cell.status import Alarm, PartResult, StatusSnapshot
 
 MODES = 4  # ProductionMaintenanceModeEnum: 0 Invalid, 1 Produce, 2 Maintenance, 3 Manual
 PRODUCE = 1
@@ -122,29 +121,35 @@ def alarm_record(alarm: Alarm | None, acked_at: float | None) -> Any:
     )
 
 
-class AlarmRecords:
-    """Admin.StopReason (the most severe active alarm) and Admin.Alarm (every active one), with
-    the time this face first saw each acknowledged (the status store keeps no ack time)."""
+def alarm_records(snap: StatusSnapshot) -> tuple[Any, list[Any]]:
+    """Admin.StopReason (the most severe active alarm) and Admin.Alarm (every active one)."""
+    top = snap.top_alarm
+    stop = alarm_record(top, None if top is None else _acked_at(top))
+    return stop, [alarm_record(a, _acked_at(a)) for a in snap.alarms]
 
-    def __init__(self) -> None:
-        self._acked_at: dict[AlarmCode, float] = {}
 
-    def update(self, snap: StatusSnapshot) -> tuple[Any, list[Any]]:
-        now = time.time()
-        codes = {a.code for a in snap.alarms}
-        for a in snap.alarms:
-            if a.acknowledged:
-                self._acked_at.setdefault(a.code, now)
-        for code in [c for c in self._acked_at if c not in codes]:
-            del self._acked_at[code]
-        top, acked = snap.top_alarm, self._acked_at.get
-        stop = alarm_record(top, None if top is None else acked(top.code))
-        return stop, [alarm_record(a, acked(a.code)) for a in snap.alarms]
+def _acked_at(alarm: Alarm) -> float | None:
+    at = getattr(alarm, "acknowledged_at", None)
+    return at  # None: the store does not say (the null date is served)
+
+
+def recipe_of(snap: StatusSnapshot) -> tuple[int, str, str] | None:
+    """(id, name, version) of the recipe the PLC asks for, as the status store has it with the
+    recipe book's name and version; before the PLC has asked, the last part's recipe id (name
+    and version as its result says, empty where it does not)."""
+    ref = getattr(snap, "recipe", None)
+    if ref is not None:
+        name = "" if ref.name is None else str(ref.name)
+        return int(ref.id), name, "" if ref.version is None else str(ref.version)
+    last = snap.last_result
+    if last is None:
+        return None
+    return int(last.recipe_id), str(last.details.get("recipe_name") or ""), recipe_version(last)
 
 
 def recipe_version(result: PartResult) -> str:
-    """The recipe's version as the part's result carries it: the status store's field where it
-    has one, else the engine's details (empty where neither says)."""
+    """The recipe's version as the part's result carries it (a field of its own where the
+    store has one, else the engine's details; empty where neither says)."""
     version = getattr(result, "recipe_version", None)
     if version is None:
         version = result.details.get("recipe_version")

@@ -3,11 +3,13 @@
 
 A controller on a scripted in-memory PLC runs its scan loop on the real clock; the OPC UA server
 serves it on 127.0.0.1; an asyncua client (in the same process and event loop, the worst case
-for the server) subscribes to ``PackML.Status.StateCurrent``. The bench alternates Hold and
+for the server) subscribes to ``PackML.Status.StateCurrent`` and to OPC 30050's transition
+events (``TransitionEventType`` from the PackML object). The bench alternates Hold and
 Unhold through the controller's queue and times each change from the moment the status store
 publishes it to the moment the client's subscription delivers it. Each command takes the cell
 through an acting state (Holding, Unholding) and on to a waiting state within one scan, so a
-client sees the waiting state; that is the change timed. Prints a table per publishing interval
+client sees the waiting state; that is the change timed (for the events: the transition into it,
+HoldingToHeld or UnholdingToExecute). Prints a table per publishing interval
 the client asks for. A benchmark, not a test: nothing asserts these times (docs/opcua.md).
 """
 
@@ -28,6 +30,7 @@ from cell.controller import CellController
 from cell.cycle import Outcome, PartInfo
 from cell.hal import PlcInputs, PlcOutputs
 from cell.opcua.server import NAMESPACE, OpcUaServer
+from cell.opcua.spec import node_id
 from cell.packml import Command, State
 from cell.status import CellStatus, StatusSnapshot, Verdict
 
@@ -96,10 +99,14 @@ async def measure(changes: int, publish_ms: float, scan_ms: float) -> dict[str, 
 
     status.subscribe(on_status)
     received: list[tuple[float, int]] = []
+    transitions: list[tuple[float, str]] = []
 
     class Handler:
         def datachange_notification(self, node: Node, val: Any, data: Any) -> None:
             received.append((time.perf_counter(), int(val)))
+
+        def event_notification(self, event: Any) -> None:
+            transitions.append((time.perf_counter(), event.ToState.Text))
 
     runner = asyncio.create_task(ctl.run())
     server = OpcUaServer(ctl, "127.0.0.1", 0, cell_name="bench")
@@ -112,6 +119,10 @@ async def measure(changes: int, publish_ms: float, scan_ms: float) -> dict[str, 
             sub = await client.create_subscription(publish_ms, Handler())
             await sub.subscribe_data_change(
                 client.get_node(ua.NodeId(ua.String("PackML.Status.StateCurrent"), ua.Int16(idx)))
+            )
+            await sub.subscribe_events(
+                client.get_node(ua.NodeId(ua.String("PackML"), ua.Int16(idx))),
+                client.get_node(node_id(ua.ObjectIds.TransitionEventType)),
             )
             await asyncio.sleep(3 * publish_ms / 1000.0)
             start = len(published)
@@ -127,7 +138,7 @@ async def measure(changes: int, publish_ms: float, scan_ms: float) -> dict[str, 
         await server.close()
         ctl.shutdown()
         await runner
-    latencies, missed = [], 0
+    latencies, missed, event_ms, events_missed = [], 0, [], 0
     for t_pub, state in published[start:]:
         if state not in (State.HELD, State.EXECUTE):
             continue  # the acting state, replaced by the waiting one in the same scan
@@ -136,7 +147,16 @@ async def measure(changes: int, publish_ms: float, scan_ms: float) -> dict[str, 
             missed += 1
         else:
             latencies.append((got - t_pub) * 1000.0)
+        name = state.name.capitalize()
+        ev = next((t for t, to in transitions if to == name and t >= t_pub), None)
+        if ev is None:
+            events_missed += 1
+        else:
+            event_ms.append((ev - t_pub) * 1000.0)
     return {
+        "events_missed": events_missed,
+        "event_p50": statistics.median(event_ms) if event_ms else float("nan"),
+        "event_p95": _p(event_ms, 0.95) if event_ms else float("nan"),
         "publish_ms": publish_ms,
         "changes": len(latencies) + missed,
         "missed": missed,
@@ -148,13 +168,17 @@ async def measure(changes: int, publish_ms: float, scan_ms: float) -> dict[str, 
 
 async def _main(changes: int, intervals: list[float], scan_ms: float) -> None:
     print(f"state change -> subscribed client, {changes} changes each, scan {scan_ms:g} ms")
-    print("| publishing interval | changes | missed | p50 ms | p95 ms | max ms |")
-    print("| ---: | ---: | ---: | ---: | ---: | ---: |")
+    print(
+        "| publishing interval | changes | missed | p50 ms | p95 ms | max ms "
+        "| transition events missed | event p50 ms | event p95 ms |"
+    )
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for interval in intervals:
         r = await measure(changes, interval, scan_ms)
         print(
             f"| {r['publish_ms']:g} ms | {r['changes']} | {r['missed']} | {r['p50']:.1f} "
-            f"| {r['p95']:.1f} | {r['max']:.1f} |",
+            f"| {r['p95']:.1f} | {r['max']:.1f} | {r['events_missed']} "
+            f"| {r['event_p50']:.1f} | {r['event_p95']:.1f} |",
             flush=True,
         )
 

@@ -8,8 +8,11 @@ logic (docs/opcua.md): the state of each condition, the EventIds that address it
 activation, an event whenever its state changes (to the PackML object's and the Server object's
 event subscribers) and the instance's variables written to match.
 
-Active and Acked come from the status store (so an acknowledgement in the HMI and over OPC UA is
-one); Confirmed, the comment and the shelving state are this face's own (the HMI has neither).
+Active and Acked come from the status store's open alarms (active, and cleared but not yet
+acknowledged: ISA-18.2's occurrences, which the HMI shows too), and an acknowledgement goes
+through the controller's one path (``CellController.acknowledge(codes, by)``), so the HMI, the
+operator port and OPC UA show the same; Confirmed, the comment and the shelving state are this
+face's own (the HMI has neither).
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from asyncua.server.event_generator import EventGenerator
 
 from cell.hmi.alarms import priority_of
 from cell.opcua.spec import node_id
-from cell.status import AlarmCode, CellStatus, StatusSnapshot
+from cell.status import Alarm, AlarmCode, CellStatus, StatusSnapshot
 
 V = ua.VariantType
 O = ua.ObjectIds  # noqa: E741 - the standard node ids, read as O.X
@@ -41,6 +44,7 @@ SHELVING = {
 Result = ua.StatusCode | list[ua.Variant]
 Refusal = Callable[[str], ua.StatusCode | None]
 Record = Callable[..., None]
+Acknowledge = Callable[[AlarmCode, str], object]  # (code, by): the controller's one path
 
 
 def bad(code: int) -> ua.StatusCode:
@@ -73,6 +77,7 @@ class Conditions:
         self,
         server: Server,
         status: CellStatus,
+        acknowledge: Acknowledge,
         refusal: Refusal,
         record: Record,
         user: Callable[[], str],
@@ -81,6 +86,7 @@ class Conditions:
     ) -> None:
         self._server = server
         self._status = status
+        self._acknowledge = acknowledge
         self._refusal = refusal
         self._record = record
         self._user = user
@@ -260,14 +266,15 @@ class Conditions:
     async def follow(
         self, snap: StatusSnapshot, publish: Callable[[str, Any], Awaitable[None]]
     ) -> None:
-        """Each condition follows its alarm in the snapshot: the cell's own variables
+        """Each condition follows its code's open alarm in the snapshot (the active
+        occurrence, else one cleared but unacknowledged): the cell's own variables
         (``publish``: Code/Active/Acked/Text) and an event where Active or Acked changed. A
         condition raised anew takes no earlier EventId and needs acknowledging and confirming;
         one that goes inactive ends a one-shot shelve."""
-        active = {a.code: a for a in snap.alarms}
+        current = _by_code(snap)
         for code, cond in self.by_code.items():
-            alarm = active.get(code)
-            is_active = alarm is not None
+            alarm = current.get(code)
+            is_active = alarm is not None and alarm.active
             acked = True if alarm is None else alarm.acknowledged
             if is_active == cond.active and acked == cond.acked:
                 continue
@@ -277,16 +284,18 @@ class Conditions:
                 ev.Comment = ua.LocalizedText("")
                 ev.ClientUserId = ""
                 cond.confirmed = acked  # a fresh activation waits for its confirmation
-            if not is_active and not cond.acked and alarm is None:
-                # Gone from the store unacknowledged (a reset cleared it): nothing is left here
-                # to acknowledge or confirm (the HMI's journal keeps it as cleared_unack).
+            if not cond.acked and alarm is None:
+                # Gone from the store unacknowledged (a store without the journal's open
+                # occurrences): nothing is left to acknowledge or confirm.
                 cond.confirmed = True
+            if acked and not cond.acked and alarm is not None and not ev.ClientUserId:
+                ev.ClientUserId = alarm.acknowledged_by or ""  # acknowledged on another face
             if not acked:
                 cond.confirmed = False
             if not is_active and cond.shelving == "OneShotShelved":
                 cond.shelving, cond.unshelve_at = "Unshelved", None
             cond.active, cond.acked = is_active, acked
-            cond.text = alarm.text if alarm else f"{code.name} cleared"
+            cond.text = alarm.text if alarm and alarm.active else f"{code.name} cleared"
             await publish(f"{cond.path}.Active", is_active)
             await publish(f"{cond.path}.Acked", acked)
             if alarm is not None:
@@ -342,11 +351,11 @@ class Conditions:
             return cond
         if cond.acked:
             return bad(ua.StatusCodes.BadConditionBranchAlreadyAcked)
-        if not self._status.has_alarm(cond.code):
+        if cond.code not in _by_code(self._status.snapshot()):
             return bad(ua.StatusCodes.BadEventIdUnknown)
         self._note(cond, args[1].Value)
         # The store's change makes the event (as an acknowledgement in the HMI does).
-        self._status.acknowledge([cond.code])
+        self._acknowledge(cond.code, f"opcua:{self._user()}")
         self._record("acknowledge", alarm=cond.code.name, code=int(cond.code))
         return []
 
@@ -433,3 +442,15 @@ class Conditions:
                 await self.event(cond, sid)
         await end.trigger(subscription_id=sid)
         return []
+
+
+def _by_code(snap: StatusSnapshot) -> dict[AlarmCode, Alarm]:
+    """Each code's open alarm: the active occurrence, else the newest cleared-unacknowledged
+    one (a store without the journal has only the active ones)."""
+    found: dict[AlarmCode, Alarm] = {}
+    for a in getattr(snap, "cleared_unacked", ()):
+        if a.code not in found or a.raised_at > found[a.code].raised_at:
+            found[a.code] = a
+    for a in snap.alarms:
+        found[a.code] = a
+    return found

@@ -89,6 +89,7 @@ class OpcUaServer:
         self._conditions = Conditions(
             self._server,
             self.status,
+            lambda code, by: controller.acknowledge([code], by),
             self._refusal,
             self._record,
             lambda: getattr(auth.current_user(), "name", None) or "",
@@ -98,7 +99,6 @@ class OpcUaServer:
         self._machines: StateMachines | None = None
         self._state_clock = admin.StateClock(self.status.snapshot().state, clock)
         self._states: list[State] = []  # every state since the last publish, in order
-        self._alarm_records = admin.AlarmRecords()
         self._latest: StatusSnapshot | None = None
         self._wake = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
@@ -271,6 +271,7 @@ class OpcUaServer:
             ("PackML.Status.StateCurrentName", "", V.String),
             ("PackML.Status.UnitModeCurrentName", "Produce", V.String),
             ("PackML.Status.RecipeId", 0, V.Int32),
+            ("PackML.Status.RecipeName", "", V.String),
             ("PackML.Status.RecipeVersion", "", V.String),
             ("PackML.Status.CyclePhase", "", V.String),
             ("PackML.Status.AlarmActive", False, V.Boolean),
@@ -428,7 +429,7 @@ class OpcUaServer:
             st is State.EXECUTE and snap.cycle_phase == "wait_part",
         )
         await self._set("PackML.Status.EquipmentBlocked", snap.cycle_phase == "result_valid")
-        stop, records = self._alarm_records.update(snap)
+        stop, records = admin.alarm_records(snap)
         await self._set("PackML.Admin.StopReason", stop)
         await self._set("PackML.Admin.Alarm", records)
         for key, path in (
@@ -437,16 +438,19 @@ class OpcUaServer:
             ("cycle_p95_s", "PackML.Admin.CycleTimeP95"),
         ):
             await self._set(path, float(figures[key] or 0.0))
-        last = snap.last_result
-        if last is not None:
-            await self._set("PackML.Status.RecipeId", int(last.recipe_id))
-            version = admin.recipe_version(last)
+        recipe = admin.recipe_of(snap)
+        if recipe is not None:
+            rid, name, version = recipe
+            await self._set("PackML.Status.RecipeId", rid)
+            await self._set("PackML.Status.RecipeName", name)
             await self._set("PackML.Status.RecipeVersion", version)
-            await self._set("PackML.LastResult.RecipeVersion", version)
             product = ua.PackMLProductDataType(  # type: ignore[attr-defined]
-                ProductID=int(last.recipe_id), ProcessVariables=[], Ingredients=[]
+                ProductID=rid, ProcessVariables=[], Ingredients=[]
             )
             await self._set("PackML.Status.Product", [product])
+        last = snap.last_result
+        if last is not None:
+            await self._set("PackML.LastResult.RecipeVersion", admin.recipe_version(last))
             await self._set("PackML.LastResult.Serial", int(last.serial))
             await self._set("PackML.LastResult.Verdict", last.verdict.value)
             await self._set("PackML.LastResult.DefectCount", len(last.defects))
