@@ -9,9 +9,9 @@ axis at ``aim_mm`` (or tilted by ``tilt_deg``), or ``at: cell`` at a fixed pose 
 frame. Plain numpy; no simulator.
 
 What the cell can run today (docs/decisions/0007-lighting-in-the-config.md): one source, a
-projector on the tool or fixed in the cell. A screen seen in reflection, and more than one source,
-are described and validated here but refused by the composition with that reason: the camera twin
-has no reflected-source renderer yet and the engine drives one pattern screen.
+projector or a pattern screen seen in reflection, on the tool or fixed in the cell. More than one
+source is described and validated here but refused by the composition with that reason: the
+engine drives one pattern screen.
 """
 
 from __future__ import annotations
@@ -81,10 +81,23 @@ class LightSource:
         return isinstance(self.mount, ToolMount)
 
     def px_per_mm_at(self, distance_mm: float) -> float:
-        """A projector's pixels per mm on a surface ``distance_mm`` away."""
+        """A projector's pixels per mm on a surface ``distance_mm`` away; a screen's pixels per
+        mm on its own face (a recipe's pattern region is then that size on the screen: what a
+        screen seen in reflection shows is set on the source, not on the part)."""
         if self.throw is None:
-            raise LightingError(f"lights.{self.name}: only a projector has a throw")
+            assert self.pixel_pitch_mm is not None
+            return 1.0 / self.pixel_pitch_mm
         return self.resolution_px[0] * self.throw / distance_mm
+
+    @property
+    def size_mm(self) -> tuple[float, float]:
+        """A screen's active area (resolution x pitch) [mm]."""
+        if self.pixel_pitch_mm is None:
+            raise LightingError(f"lights.{self.name}: only a screen has a pixel pitch")
+        return (
+            self.resolution_px[0] * self.pixel_pitch_mm,
+            self.resolution_px[1] * self.pixel_pitch_mm,
+        )
 
     def tool_box(
         self, tcp_offset_m: float
@@ -235,10 +248,4 @@ def runnable_light(lights: tuple[LightSource, ...]) -> LightSource:
             f"lights: {len(lights)} sources; the engine drives one pattern screen and the camera "
             "twin renders one source so far (docs/decisions/0007-lighting-in-the-config.md)"
         )
-    light = lights[0]
-    if light.kind != "projector":
-        raise LightingError(
-            f"lights.{light.name}: a {light.kind} seen in reflection is described but not "
-            "rendered yet: the camera twin has no reflected-source renderer (issue 16)"
-        )
-    return light
+    return lights[0]

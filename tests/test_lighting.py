@@ -62,8 +62,9 @@ def test_yamls_unquoted_on_is_not_mistaken_for_a_mount():
 def test_what_the_cell_cannot_run_yet_is_refused_with_the_reason():
     screen = {"name": "lcd", "kind": "screen", "resolution_px": [2560, 1440],
               "pixel_pitch_mm": 0.12, "mount": {"at": "tool"}}  # fmt: skip
-    with pytest.raises(LightingError, match="reflected-source renderer"):
-        runnable_light(parse_lights([screen]))
+    lcd = runnable_light(parse_lights([screen]))  # issue 16: the twin renders a screen now
+    assert lcd.size_mm == pytest.approx((2560 * 0.12, 1440 * 0.12))
+    assert lcd.px_per_mm_at(300.0) == pytest.approx(1 / 0.12)  # on the screen's face
     with pytest.raises(LightingError, match="2 sources"):
         runnable_light(parse_lights([PROJECTOR, {**PROJECTOR, "name": "second"}]))
     fixed = parse_lights(
@@ -78,8 +79,10 @@ def test_a_config_whose_light_the_cell_cannot_run_is_refused_before_anything_sta
     cfg = config.load("sim-cell")
     light = DEFAULT_LIGHTS[0]
     screen = replace(light, kind="screen", throw=None, pixel_pitch_mm=0.1)
-    with pytest.raises(config.ConfigError, match=r"sim-cell\.yaml.*reflected-source"):
-        cell_lighting(replace(cfg, lights=(screen,)))
+    assert cell_lighting(replace(cfg, lights=(screen,)))[0] is screen
+    second = replace(light, name="second")
+    with pytest.raises(config.ConfigError, match=r"sim-cell\.yaml.*2 sources"):
+        cell_lighting(replace(cfg, lights=(light, second)))
 
 
 def test_the_tool_carries_the_housing_in_every_collision_model():

@@ -137,3 +137,39 @@ def test_a_crater_changes_the_reflected_pattern(gl):
     assert diff[~near].max() < 1e-6
     ref = NumpyMeshRenderer("draft", screen_method="fast").render(scene_of(crater, scr, 0.0))
     assert rel_rmse(with_crater, ref) < 1e-3
+
+
+async def test_the_camera_twin_renders_a_tool_mounted_screen():
+    """SimCamera with a screen light: the screen rides on the tool at the mount, readable from
+    the part, its framebuffer the pattern source's image; the frame shows its reflection."""
+    from cell.clock import ManualClock
+    from sim.camera.twin import ProjectorView, SimCamera
+
+    cam_pose = look_at((0.0, 0.0, 300.0), (0.0, 0.0, 0.0))
+    white = ProjectorView(np.ones((108, 192, 3), np.float32), 1.0, 1)
+
+    async def pose():
+        return cam_pose
+
+    async def pattern():
+        return white
+
+    mount = np.eye(4)
+    mount[2, 3] = -20.0  # 20 mm behind the camera centre, facing the part
+    twin = SimCamera(
+        plate_part("metal"), INTR, pose, pattern, engine="gl", quality="draft",
+        clock=ManualClock(0.0), projector_offset=mount, screen_size_mm=(345.6, 194.4), ideal=True,
+    )  # fmt: skip
+    await twin.connect()
+    try:
+        scene = twin.scene(cam_pose, white)
+        assert scene.projector is None and scene.screen is not None
+        # readable from the part: the image's right is the camera's left, its up the camera's up
+        np.testing.assert_allclose(scene.screen.axes[0], -cam_pose[:3, 0], atol=1e-12)
+        np.testing.assert_allclose(scene.screen.axes[1], -cam_pose[:3, 1], atol=1e-12)
+        np.testing.assert_allclose(scene.screen.centre, [0, 0, 320.0], atol=1e-9)
+        frame = await twin.capture()
+        assert frame.metadata["scene_hash"] == scene.scene_hash()
+        assert np.asarray(frame.image).mean() > 5  # the plate mirrors the white screen
+    finally:
+        await twin.close()

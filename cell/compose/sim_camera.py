@@ -4,7 +4,9 @@ camera would be to the rest of the cell.
 - Pose: the robot's *actual* TCP pose, read through the robot driver (ur-rtde), in the part
   frame of the cell's layout.
 - Light: the screen twin's actual framebuffer, read over its control port (``display`` and
-  ``frame``), so what the screen was told over the serial wire is what lights the part.
+  ``frame``), so what the screen was told over the serial wire is what lights the part: cast by
+  the projector, or shown by the pattern screen the camera sees in reflection (the light's
+  ``kind``), at the light's mount (on the tool: it follows the camera; in the cell: fixed).
 - Part: what the PLC line twin has at its station, with its seeded defects
   (:class:`sim.camera.fixture.LineFixture`); with no PLC twin, the golden part.
 
@@ -150,6 +152,7 @@ def build(
         quality=str(o.get("quality", "draft")),
         ideal=bool(o.get("ideal", False)),
         projector_throw=float(light.throw or DEFAULT_THROW),
+        screen_size_mm=light.size_mm if light.kind == "screen" else None,
         projector_offset=offset,
         projector_pose=fixed,
         placement_jitter_mm=float(o.get("jitter_mm", 0.05)),

@@ -44,7 +44,14 @@ from cell.hal import (
     SettingRefused,
 )
 from sim.camera.fixture import OnFixture
-from sim.camera.mesh_scene import Intrinsics, MeshDefect, MeshPart, MeshScene, Projector
+from sim.camera.mesh_scene import (
+    Intrinsics,
+    MeshDefect,
+    MeshPart,
+    MeshScene,
+    Projector,
+    ScreenSource,
+)
 from sim.camera.quality import Quality
 from sim.camera.sensor import STUDY_EXPOSURE, Sensor
 from sim.camera.twin_wiring import (
@@ -87,6 +94,24 @@ FAULTS = ("no_frames", "black", "saturated", "stale", "late", "disconnect")
 RENDER_HANG_S = 120.0  # a renderer that takes longer has hung (see capture)
 
 
+def screen_at(
+    mount_pose: np.ndarray,
+    size_mm: tuple[float, float],
+    view: ProjectorView,
+    irradiance: float,
+    key: str,
+) -> ScreenSource:
+    """The screen at a light's mount pose (OpenCV axes, z towards the part, the framebuffer's
+    columns along x and rows along y as seen from behind): the image reads the right way from
+    the part, so the screen frame's x (image right) and y (image up) are -x and -y of the
+    mount. A white pixel at full brightness has radiance irradiance / pi (a white screen filling
+    a surface's hemisphere would give it the projector's reference irradiance)."""
+    pose = np.asarray(mount_pose, dtype=np.float64) @ np.diag([-1.0, -1.0, 1.0, 1.0])
+    return ScreenSource(
+        pose, size_mm, view.image, irradiance * view.brightness / math.pi, image_key=key
+    )
+
+
 class SimCamera(DeviceBase):
     """A camera twin rendering ``part`` (see the module docstring for the sources).
 
@@ -112,6 +137,7 @@ class SimCamera(DeviceBase):
         projector_offset: np.ndarray | None = None,
         projector_pose: np.ndarray | None = None,
         projector_throw: float = 1.875,
+        screen_size_mm: tuple[float, float] | None = None,
         irradiance: float = 1.0,
         reference_mm: float = 300.0,
         full_well_e: float = 10_000.0,
@@ -141,6 +167,8 @@ class SimCamera(DeviceBase):
             DEFAULT_PROJECTOR_OFFSET if projector_offset is None else np.asarray(projector_offset)
         )
         self.projector_throw = projector_throw
+        # a pattern screen seen in reflection instead of the projector: at the same mount
+        self.screen_size_mm = screen_size_mm
         self.irradiance = irradiance
         self.reference_mm = reference_mm
         self.full_well_e = full_well_e
@@ -257,6 +285,13 @@ class SimCamera(DeviceBase):
             intr = Intrinsics(
                 r.width_px, r.height_px, intr.focal_px, intr.cx_px - r.x_px, intr.cy_px - r.y_px
             )
+        exposure = STUDY_EXPOSURE * s.exposure_us / REFERENCE_EXPOSURE_US
+        if self.screen_size_mm is not None:
+            return MeshScene(
+                self.part, intr, cam, None, self.irradiance, exposure, self.reference_mm,
+                screen=screen_at(proj_pose, self.screen_size_mm, view, self.irradiance,
+                                 view.key or self._view_key(view)),
+            )  # fmt: skip
         projector = Projector(
             proj_pose,
             view.image,
@@ -265,7 +300,6 @@ class SimCamera(DeviceBase):
             sequence=view.sequence,
             image_key=view.key or self._view_key(view),
         )
-        exposure = STUDY_EXPOSURE * s.exposure_us / REFERENCE_EXPOSURE_US
         return MeshScene(
             self.part, intr, cam, projector, self.irradiance, exposure, self.reference_mm
         )

@@ -1,0 +1,136 @@
+"""The camera twin under a pattern screen seen in reflection: time and error against Mitsuba,
+printed as a table (a benchmark, not a test).
+
+    python -m sim.camera.screen_bench [--sizes 180,360,1455] [--compare 180,360] [--spp 1024]
+                                      [--presets draft,standard] [--repeats 3]
+
+The scene: the emblem (recipes/parts/emblem.ply, 100 x 100 x 8 mm, metal) seen from 300 mm at
+10 deg off its normal by the cell camera (field 2 x atan(60/300)), a 15.6 inch screen (344 x 194
+mm, 1920 x 1080) carried on the tool 20 mm behind the camera's centre, facing the part, the
+camera looking through it; the screen shows interlaced-xy regions of 192 px (35 mm, ~6 deg
+seen from the part). For each size: the GL renderer's time per preset (median of ``--repeats``
+after a warm-up render, which builds the screen's blur stack and compiles the program), and
+where the size is in ``--compare``, the relative RMSE against Mitsuba at ``--spp`` (over the
+whole image) and Mitsuba's own noise (two seeds: RMSE(a - b) / sqrt 2, relative), and the
+numpy fast method's and the reference integral's error (small sizes). Prints ``uptime`` first:
+the machine is shared, so say the load beside a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cell import patterns
+from sim.camera.mesh_scene import Intrinsics, MeshScene, load_part, look_at
+from sim.camera.quality import PRESETS
+from sim.screen_reflection import ScreenSource
+
+EMBLEM = Path(__file__).resolve().parents[2] / "recipes" / "parts" / "emblem.ply"
+SCREEN_MM = (344.0, 194.0)
+SCREEN_PX = (1920, 1080)
+REGION_PX = 192
+
+
+def screen_image() -> np.ndarray:
+    cols = math.ceil(SCREEN_PX[0] / REGION_PX)
+    rows = math.ceil(SCREEN_PX[1] / REGION_PX)
+    rgb = patterns.rgb_grid("interlaced-xy", 4, cols, rows).astype(np.float32)
+    big = np.repeat(np.repeat(rgb, REGION_PX, 0), REGION_PX, 1)
+    return np.ascontiguousarray(big[: SCREEN_PX[1], : SCREEN_PX[0]])
+
+
+def tool_screen(camera_pose: np.ndarray, back_mm: float = 20.0) -> np.ndarray:
+    """The screen's pose for a screen carried on the tool ``back_mm`` behind the camera centre,
+    facing where the camera looks: its image's right is the camera's left (seen from the part)
+    and its up the camera's up."""
+    pose = np.eye(4)
+    pose[:3, 0] = -camera_pose[:3, 0]
+    pose[:3, 1] = -camera_pose[:3, 1]
+    pose[:3, 2] = camera_pose[:3, 2]
+    pose[:3, 3] = camera_pose[:3, 3] - back_mm * camera_pose[:3, 2]
+    return pose
+
+
+def bench_scene(size_px: int, g: str = "smith") -> MeshScene:
+    part = load_part(str(EMBLEM), "metal", name="emblem")
+    a = math.radians(10)
+    cam = look_at((300 * math.sin(a), 0.0, 300 * math.cos(a) + 4.0), (0, 0, 4.0))
+    intr = Intrinsics.from_fov(size_px, size_px, 2 * math.degrees(math.atan(60 / 300)))
+    screen = ScreenSource(tool_screen(cam), SCREEN_MM, screen_image(), radiance=1.0)
+    return MeshScene(part, intr, cam, None, g=g, screen=screen)  # type: ignore[arg-type]
+
+
+def rel_rmse(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b**2)))
+
+
+def _time(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--sizes", default="180,360,1455")
+    ap.add_argument("--compare", default="180,360", help="sizes compared with Mitsuba")
+    ap.add_argument("--spp", type=int, default=1024)
+    ap.add_argument("--presets", default="draft,standard")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--numpy", default="", help="sizes also rendered by the numpy methods")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    from sim.camera.mesh_mitsuba import MeshScreenMitsuba
+    from sim.camera.mesh_reference import NumpyMeshRenderer
+    from sim.camera.mesh_renderer import MeshRenderer
+
+    print("load:", os.getloadavg(), "cpus:", os.cpu_count())
+    sizes = [int(s) for s in args.sizes.split(",") if s]
+    compare = {int(s) for s in args.compare.split(",") if s}
+    with_numpy = {int(s) for s in args.numpy.split(",") if s}
+    print(
+        f"{'size':>6} {'preset':>9} {'gl_s':>7} {'vs_mitsuba':>10} {'mitsuba_noise':>13} "
+        f"{'mitsuba_s':>9} {'numpy_fast':>10} {'numpy_ref':>9}"
+    )
+    for size in sizes:
+        scene = bench_scene(size)
+        mts = mts_noise = mts_s = None
+        if size in compare:
+            t0 = time.perf_counter()
+            mts = MeshScreenMitsuba(args.spp, seed=0).render(scene)
+            mts_s = time.perf_counter() - t0
+            other = MeshScreenMitsuba(args.spp, seed=1).render(scene)
+            mts_noise = float(np.sqrt(np.mean((mts - other) ** 2) / 2) / np.sqrt(np.mean(mts**2)))
+            mts = 0.5 * (mts + other)  # the mean of both seeds is the reference
+        for name in args.presets.split(","):
+            q = PRESETS[name]
+            with MeshRenderer(q) as r:
+                t = _time(lambda r=r: r.render(scene), args.repeats)
+                img = r.render(scene)
+            err = rel_rmse(img, mts) if mts is not None else float("nan")
+            fast = ref = float("nan")
+            if size in with_numpy and mts is not None:
+                fast = rel_rmse(NumpyMeshRenderer(q, screen_method="fast").render(scene), mts)
+                ref = rel_rmse(NumpyMeshRenderer(q, screen_samples=256).render(scene), mts)
+            noise = mts_noise if mts_noise is not None else float("nan")
+            ms = mts_s if mts_s is not None else float("nan")
+            print(
+                f"{size:>6} {name:>9} {t:>7.3f} {err:>10.4f} {noise / math.sqrt(2):>13.4f} "
+                f"{ms:>9.1f} {fast:>10.4f} {ref:>9.4f}"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
