@@ -36,6 +36,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--before-teach", action="store_true", help="do not require golden data")
     c.add_argument("--json", action="store_true", help="one JSON object per recipe")
     c.set_defaults(func=check)
+    v = rsub.add_parser(
+        "preview",
+        help="render one capture of a recipe as the camera twin sees the golden part",
+    )
+    v.add_argument("file", metavar="FILE", help="recipe YAML file")
+    v.add_argument("--capture", type=int, default=0, help="capture index (default 0)")
+    v.add_argument("--out", required=True, help="PNG to write")
+    _cell_args(v)
+    v.set_defaults(func=preview)
     s = rsub.add_parser("serve-check", help="answer checks as JSON lines on stdin (for the HMI)")
     _cell_args(s)
     s.set_defaults(func=serve_check)
@@ -126,3 +135,62 @@ def _coverage_pct(recipe: Any) -> float | None:
     areas = part.face_areas_mm2
     inspected = areas[faces][part.inspectable[faces]].sum()
     return round(100.0 * float(inspected) / part.inspectable_area_mm2, 3)
+
+
+def preview(args: argparse.Namespace) -> int:
+    """The camera twin's render of the golden part at one capture: its pose, the pattern at its
+    phase on the cell's projector, an ideal sensor at the recipe's exposure, cut to its sensor
+    region (cell.compose.diag.nominal_render, as the shift diagnostics render)."""
+    import cv2
+    import numpy as np
+
+    from cell.compose.build import cell_lighting
+    from cell.compose.diag.nominal_render import NominalCamera, projector_views
+    from cell.compose.shift_world import World
+    from cell.patterns import render_pattern
+    from cell.recipe.schema import load_recipe
+    from cell.recipe.screen_pattern import screen_pattern
+    from cell.recipe.yamlnodes import SchemaError
+
+    try:
+        light, _ = cell_lighting(config.load(args.config))
+        recipe = load_recipe(args.file)
+    except (config.ConfigError, SchemaError) as exc:
+        print(f"cell recipe preview: {exc}", file=sys.stderr)
+        return 2
+    if not 0 <= args.capture < len(recipe.captures):
+        print(
+            f"cell recipe preview: {args.file} has captures 0..{len(recipe.captures) - 1}",
+            file=sys.stderr,
+        )
+        return 2
+    world = World.build(recipe, [])
+    camera = NominalCamera(recipe, world.golden)
+    w, h = light.resolution_px
+    base = screen_pattern(recipe, w * camera.projector_throw / recipe.captures[0].standoff_mm)
+    fb = render_pattern(
+        base.kind, max(base.levels, 2), base.cell_px, w, h, base.colour, base.shift_px
+    )
+    view = projector_views(recipe, fb, camera.projector_throw)[args.capture]
+    image = np.asarray(camera.render(world.golden, args.capture, view))
+    if image.dtype != np.uint8:
+        image = np.clip(image, 0, 255).astype(np.uint8)
+    out = image[..., ::-1] if image.ndim == 3 else image  # RGB to OpenCV's BGR
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(args.out), out)
+    cap = recipe.captures[args.capture]
+    print(
+        json.dumps(
+            {
+                "capture": args.capture,
+                "out": str(args.out),
+                "shape": list(image.shape),
+                "roi": None
+                if cap.roi is None
+                else [cap.roi.x_px, cap.roi.y_px, cap.roi.width_px, cap.roi.height_px],
+                "exposure_us": cap.exposure_us or recipe.camera.exposure_us,
+                "pattern_shift": list(cap.pattern_shift),
+            }
+        )
+    )
+    return 0

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from aiohttp import web
 
-from cell.hmi.authoring.service import Authoring, AuthoringError
+from cell.hmi.authoring.service import Authoring, AuthoringError, plan_options
 from cell.hmi.authoring.uploads import PIECE_BYTES, UploadError
 from cell.hmi.server import SESSION_KEY, needs, refuse
 from cell.hmi.users import Right, Role
@@ -25,6 +25,7 @@ STATIC = Path(__file__).with_name("static")
 AUTHORS = (Role.ENGINEER, Role.ADMIN)
 _TYPES = {".js": "text/javascript", ".css": "text/css", ".html": "text/html; charset=utf-8"}
 Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
+_WARM = web.AppKey("authoring_warm_up", asyncio.Future)
 
 
 def author(page: bool = False) -> Callable[[Handler], Handler]:
@@ -55,6 +56,12 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
     """The recipe authoring pages and API on the HMI's app (cell.hmi.server registers them)."""
     svc = Authoring(hmi.data_dir, getattr(hmi, "authoring_config", None))
     app.on_cleanup.append(lambda _app: svc.close())
+
+    async def warm_up(_app: web.Application) -> None:  # cell plan's own choices, read once
+        task = asyncio.get_running_loop().run_in_executor(None, plan_options)
+        _app[_WARM] = task
+
+    app.on_startup.append(warm_up)
 
     def who(request: web.Request) -> tuple[str, str]:
         s = request[SESSION_KEY]
@@ -95,7 +102,10 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
     @author()
     async def catalogue(request: web.Request) -> web.StreamResponse:
         snap = hmi.status.snapshot()
-        return web.json_response({"ok": True, "state": snap.state.name, **svc.catalogue()})
+        options = await asyncio.to_thread(plan_options)
+        return web.json_response(
+            {"ok": True, "state": snap.state.name, "plan_options": options, **svc.catalogue()}
+        )
 
     @author()
     async def version(request: web.Request) -> web.StreamResponse:
@@ -119,6 +129,12 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
         png = path.with_suffix(".plan.png")
         if not png.is_file():
             raise web.HTTPNotFound()
+        return web.FileResponse(png, headers={"Content-Type": "image/png"})
+
+    @author()
+    async def preview(request: web.Request) -> web.StreamResponse:
+        index = int(request.match_info["i"])
+        png = await svc.preview(name_of(request), number_of(request), index)
         return web.FileResponse(png, headers={"Content-Type": "image/png"})
 
     # ------------------------------------------------------------------ uploads
@@ -246,6 +262,7 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
     r.add_get("/api/authoring/recipes/{name}/v/{n:\\d{1,9}}", version)
     r.add_get("/api/authoring/recipes/{name}/v/{n:\\d{1,9}}/yaml", export)
     r.add_get("/api/authoring/recipes/{name}/v/{n:\\d{1,9}}/picture", picture)
+    r.add_get("/api/authoring/recipes/{name}/v/{n:\\d{1,9}}/preview/{i:\\d{1,4}}", preview)
     r.add_post("/api/authoring/recipes/{name}/save", save)
     r.add_post("/api/authoring/recipes/{name}/import", import_yaml)
     r.add_post("/api/authoring/recipes/{name}/v/{n:\\d{1,9}}/teach", teach)

@@ -9,10 +9,13 @@ plan and the teach run the project's own ``cell plan`` and ``cell teach`` on it.
 
 from __future__ import annotations
 
+import asyncio
 import csv
 import hashlib
 import json
+import re
 import shutil
+import subprocess
 import time
 import zlib
 from pathlib import Path
@@ -34,6 +37,7 @@ PARTS = ROOT / "recipes" / "parts"
 STUDIES = (ROOT / "docs" / "study" / "success.csv", ROOT / "docs" / "study" / "success.csv.gz")
 RUNNABLE_STATES = ("IDLE", "STOPPED")
 MAX_TEACH_PARTS = 200
+PREVIEW_TIMEOUT_S = 300.0
 
 # name, default, low, high: what a plan may be asked for (the page's form and its checks)
 PLAN_NUMBERS: dict[str, tuple[float, float, float]] = {
@@ -44,6 +48,29 @@ PLAN_NUMBERS: dict[str, tuple[float, float, float]] = {
     "limit_deg": (80.0, 10.0, 85.0),
     "time_limit_s": (120.0, 1.0, 600.0),
 }
+
+
+def plan_options() -> dict[str, list[str]]:
+    """Choices ``cell plan`` offers beyond the form's (``--admissibility``, where this version of
+    the planner has it), read from its own help once."""
+    global _PLAN_OPTIONS
+    if _PLAN_OPTIONS is None:
+        try:
+            text = subprocess.run(
+                cell_command("plan", "--help"),
+                capture_output=True,
+                text=True,
+                timeout=120,
+                cwd=ROOT,
+            ).stdout
+        except (OSError, subprocess.SubprocessError):
+            text = ""
+        m = re.search(r"--admissibility \{([a-z,]+)\}", text)
+        _PLAN_OPTIONS = {"admissibility": m.group(1).split(",") if m else []}
+    return _PLAN_OPTIONS
+
+
+_PLAN_OPTIONS: dict[str, list[str]] | None = None
 
 
 class AuthoringError(ValueError):
@@ -60,6 +87,7 @@ class Authoring:
         self.uploads = Uploads(self.root / ".uploads")
         self.jobs = Jobs(ROOT)
         self.checker = Checker(ROOT, self.data_dir, config)
+        self._preview_lock = asyncio.Lock()
 
     async def close(self) -> None:
         await self.jobs.close()
@@ -127,6 +155,34 @@ class Authoring:
             "rows": _rows(path.with_suffix(".plan.csv")),
         }
 
+    async def preview(self, name: str, n: int, index: int) -> Path:
+        """Capture ``index`` of version ``n`` rendered by the camera twin (``cell recipe
+        preview``), kept beside the version: a version never changes, nor its renders."""
+        path = versions.version_path(self.data_dir, name, n)
+        png = path.with_name(f"v{n}.preview-{int(index)}.png")
+        if png.is_file():
+            return png
+        async with self._preview_lock:
+            if png.is_file():
+                return png
+            args = ["recipe", "preview", str(path), "--capture", str(int(index)), "--out", str(png)]
+            proc = await asyncio.create_subprocess_exec(
+                *cell_command(*args, *(["--config", self.config] if self.config else [])),
+                cwd=ROOT,
+                stdout=asyncio.subprocess.DEVNULL,
+                stderr=asyncio.subprocess.PIPE,
+            )
+            try:
+                _, err = await asyncio.wait_for(proc.communicate(), PREVIEW_TIMEOUT_S)
+            except TimeoutError:
+                proc.kill()
+                await proc.wait()
+                raise AuthoringError("the camera twin took too long to render", 504) from None
+            if proc.returncode != 0 or not png.is_file():
+                why = err.decode(errors="replace").strip().splitlines()[-1:] or ["no output"]
+                raise AuthoringError(f"the camera twin could not render it: {why[0]}", 500)
+        return png
+
     # ------------------------------------------------------------------ plan
     def start_plan(self, body: dict[str, Any], user: str) -> Job:
         if self.jobs.busy() is not None:
@@ -140,6 +196,10 @@ class Authoring:
         if pattern not in PATTERN_KINDS:
             raise AuthoringError(f"pattern: one of {', '.join(PATTERN_KINDS)}")
         numbers = {k: _number(body, k, *v) for k, v in PLAN_NUMBERS.items()}
+        rule = str(body.get("admissibility") or "")
+        offered = plan_options()["admissibility"]
+        if rule and rule not in offered:
+            raise AuthoringError(f"admissibility: one of {', '.join(offered) or '(none offered)'}")
         rid = body.get("id")
         if rid in (None, ""):
             rid = 1000 + zlib.crc32(name.encode()) % 60000
@@ -159,9 +219,10 @@ class Authoring:
             "--limit-deg", f"{numbers['limit_deg']:g}",
             "--time-limit-s", f"{numbers['time_limit_s']:g}", "--study", str(study),
             *(["--config", self.config] if self.config else []),
+            *(["--admissibility", rule] if rule else []),
         )  # fmt: skip
         key = hashlib.sha256(mesh.read_bytes()).hexdigest()[:16] + json.dumps(
-            [material, pattern, numbers], sort_keys=True
+            [material, pattern, numbers, rule], sort_keys=True
         )
         stamp = time.strftime("%Y%m%d-%H%M%S")
         jobdir = folder / ".plans" / stamp

@@ -78,8 +78,9 @@ function fillForm(c) {
   sel("recipe-material", c.materials, "metal");
   sel("recipe-pattern", c.patterns, "interlaced-xy");
   sel("recipe-part", c.parts);
+  sel("recipe-admissibility", (c.plan_options || {}).admissibility || []);
   for (const [k, v] of Object.entries(c.plan_defaults)) {
-    const input = $(`plan-${k}`);
+    const input = $(`form-${k}`);
     if (input) input.value = k === "coverage" ? String(+(v * 100).toFixed(3)) : String(v);
   }
   state.maxMesh = c.max_mesh_bytes;
@@ -131,7 +132,7 @@ async function runPlan() {
   const part = $("recipe-part").value;
   const mesh = part ? { part } : state.upload ? { upload: state.upload } : null;
   if (!mesh) { say("plan-msg", "upload a mesh or pick a part first", true); return; }
-  const num = (k) => ($(`plan-${k}`).value === "" ? undefined : Number($(`plan-${k}`).value));
+  const num = (k) => ($(`form-${k}`).value === "" ? undefined : Number($(`form-${k}`).value));
   const body = {
     name, mesh, material: $("recipe-material").value, pattern: $("recipe-pattern").value,
     px_per_mm: num("px_per_mm"), threshold: num("threshold"), step_deg: num("step_deg"),
@@ -139,6 +140,7 @@ async function runPlan() {
     coverage: num("coverage") === undefined ? undefined : num("coverage") / 100,
   };
   if ($("recipe-id").value) body.id = Number($("recipe-id").value);
+  if ($("recipe-admissibility").value) body.admissibility = $("recipe-admissibility").value;
   const r = await api("/api/authoring/plan", body);
   if (!r.ok) { say("plan-msg", r.data.error, true); return; }
   state.upload = null;  // the recipe's folder holds the mesh now
@@ -189,6 +191,7 @@ function editor() {
     const tr = el("tr", { "data-testid": "capture-row", "data-index": String(i) }, el("td", { text: String(i) }));
     for (const [field, get, set] of FIELDS) {
       const input = el("input", { type: "number", step: "any", "data-field": field, "data-testid": `capture-${field.replace(".", "-")}`, value: String(get(c)) });
+      if (field === "exposure_us") input.placeholder = `${state.draft.camera.exposure_us} (recipe)`;
       input.onchange = () => { set(c, input.value === "" ? null : Number(input.value)); scheduleCheck(); };
       tr.append(el("td", {}, input));
     }
@@ -206,7 +209,13 @@ function editor() {
     down.onclick = move(1);
     const rm = el("button", { type: "button", "data-testid": "capture-remove", text: "Remove" });
     rm.onclick = () => { state.draft.captures.splice(i, 1); state.planned.splice(i, 1); editor(); scheduleCheck(); };
-    tr.append(el("td", { class: "nowrap" }, up, down, rm));
+    const cell = el("td", { class: "nowrap" }, up, down, rm);
+    if (state.version) {  // a saved version: the camera twin renders its golden part
+      const pv = el("button", { type: "button", "data-testid": "capture-preview-button", text: "Preview" });
+      pv.onclick = () => preview(i, c);
+      cell.append(pv);
+    }
+    tr.append(cell);
     body.append(tr);
   });
   scheduleCheck(0);
@@ -266,6 +275,19 @@ async function save() {
   await openVersion(state.name, v.version, true);
 }
 
+function preview(i, c) {
+  const fig = $("preview-fig");
+  const img = $("capture-preview");
+  fig.hidden = false;
+  const roi = c.roi ? `sensor region x ${c.roi.x_px}, y ${c.roi.y_px}, ${c.roi.width_px} x ${c.roi.height_px} px` : "whole sensor";
+  const exp = c.exposure_us || state.draft.camera.exposure_us;
+  const ph = c.pattern_shift ? `phase (${c.pattern_shift.x}, ${c.pattern_shift.y})` : "phase (0, 0)";
+  $("preview-caption").textContent = `capture ${i} of v${state.version}: rendering (the camera twin takes some seconds)…`;
+  img.onload = () => { $("preview-caption").textContent = `capture ${i}: yaw ${c.yaw_deg}, pitch ${c.pitch_deg}; ${roi}; exposure ${exp} us; ${ph}; golden part, ideal sensor`; };
+  img.onerror = () => { $("preview-caption").textContent = `capture ${i}: the camera twin could not render it`; };
+  img.src = `/api/authoring/recipes/${state.name}/v/${state.version}/preview/${i}`;
+}
+
 // ---------------------------------------------------------------- a version
 async function openVersion(name, n, keepDiff) {
   const r = await api(`/api/authoring/recipes/${name}/v/${n}`);
@@ -323,9 +345,6 @@ document.addEventListener("DOMContentLoaded", async () => {
   session = (await api("/api/session")).data;
   $("who").textContent = `${session.user} (${session.role})`;
   $("logout").onclick = async () => { await api("/api/logout", {}); location.href = "/login"; };
-  const c = await loadList();
-  if (!c) return;
-  fillForm(c);
   $("recipe-new").onclick = () => { $("new-section").hidden = false; $("edit-section").hidden = true; $("version-section").hidden = true; $("recipe-name").focus(); };
   $("mesh-upload").onchange = () => { const f = $("mesh-upload").files[0]; if (f) uploadMesh(f); };
   $("recipe-part").onchange = () => { if ($("recipe-part").value && !$("recipe-name").value) $("recipe-name").value = $("recipe-part").value.replace(/\.[^.]*$/, ""); };
@@ -341,4 +360,8 @@ document.addEventListener("DOMContentLoaded", async () => {
   $("recipe-teach").onclick = teach;
   $("recipe-activate").onclick = activate;
   $("recipe-import").onclick = importYaml;
+  const c = await loadList();
+  if (!c) return;
+  fillForm(c);
+  document.body.dataset.ready = "1";  // the form has its choices
 });
