@@ -245,6 +245,28 @@ def evaluate(
     return Result(succ, combined, combined >= physics.chi, golden)
 
 
+def camera_geometry(
+    c: NDArray, n: NDArray, cam_pose: NDArray, focal_px: float
+) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """Per pair: the defect frame's tangents (t1 along the image's x as far as the face
+    allows), the camera's local projection of the tangent plane J (N, 2, 2) [px per mm along
+    t1, t2], |det J| [px^2 per mm^2 of the face] and the study's nominal scale at the face."""
+    t1, t2 = _frames(n, cam_pose[:, :3, 0])
+    cam = cam_pose[:, :3, 3]
+    rot = cam_pose[:, :3, :3]
+    q = np.einsum("nji,nj->ni", rot, c - cam)  # centroid in the camera frame
+    z = q[:, 2]
+    du = focal_px / z[:, None] * (rot[:, :, 0] - (q[:, :1] / z[:, None]) * rot[:, :, 2])
+    dv = focal_px / z[:, None] * (rot[:, :, 1] - (q[:, 1:2] / z[:, None]) * rot[:, :, 2])
+    jac = np.stack(
+        [np.stack([np.sum(du * t1, -1), np.sum(du * t2, -1)], -1),
+         np.stack([np.sum(dv * t1, -1), np.sum(dv * t2, -1)], -1)], axis=1,
+    )  # fmt: skip
+    det = np.abs(np.linalg.det(jac))
+    scale = focal_px / np.where(z > 0, z, np.inf)
+    return t1, t2, jac, det, scale
+
+
 def _chunk(
     ph: Physics,
     fps: dict[Kind, list[Footprint]],
@@ -266,19 +288,7 @@ def _chunk(
     f0 = optics.cook_torrance(n, ldir, view, n=m.n, k=m.k, m=m.m, s=m.s, albedo=m.albedo, g=ph.g)
     r0 = f0 * np.maximum(np.sum(n * ldir, -1), 0.0) * e
     golden = r0 * ph.pattern.top * MAX_DN
-    # the camera's local projection of the tangent plane: J (N, 2, 2) px per mm along (t1, t2)
-    t1, t2 = _frames(n, cam_pose[:, :3, 0])  # t1 along the image's x as far as the face allows
-    rot = cam_pose[:, :3, :3]
-    q = np.einsum("nji,nj->ni", rot, c - cam)  # centroid in the camera frame
-    z = q[:, 2]
-    du = focal_px / z[:, None] * (rot[:, :, 0] - (q[:, :1] / z[:, None]) * rot[:, :, 2])
-    dv = focal_px / z[:, None] * (rot[:, :, 1] - (q[:, 1:2] / z[:, None]) * rot[:, :, 2])
-    jac = np.stack(
-        [np.stack([np.sum(du * t1, -1), np.sum(du * t2, -1)], -1),
-         np.stack([np.sum(dv * t1, -1), np.sum(dv * t2, -1)], -1)], axis=1,
-    )  # fmt: skip
-    det = np.abs(np.linalg.det(jac))  # px^2 per mm^2 of the face
-    scale = focal_px / np.where(z > 0, z, np.inf)  # the study's nominal px/mm at the face
+    t1, t2, jac, det, scale = camera_geometry(c, n, cam_pose, focal_px)
     thr = (ph.band_dn - 0.5) / MAX_DN
     diffuse = (1 - m.s) * (m.defect_albedo - m.albedo) / np.pi  # a colour spot's change of f
     cos0 = np.maximum(np.sum(n * ldir, -1), 0.0)

@@ -35,15 +35,25 @@ def test_design_plans_each_layout_and_says_why_one_cannot_be(tmp_path, capsys, s
         "  - {name: b, kind: projector, resolution_px: [1920, 1080], "
         "mount: {at: cell, pose_base: [-0.15, -0.45, 0.4, 3.1416, 0, 0]}}\n"
     )
+    mixed = tmp_path / "mixed.yaml"
+    mixed.write_text(
+        "name: mixed\nlights:\n"
+        "  - {name: a, kind: projector, resolution_px: [1920, 1080]}\n"
+        "  - {name: s, kind: screen, resolution_px: [1920, 1080], pixel_pitch_mm: 0.15, "
+        "mount: {at: cell, pose_base: [0, -0.45, 0.5, 3.1416, 0, 0]}}\n"
+    )
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     out = tmp_path / "design"
-    args = ["design", str(small_part), "--layouts", TOOL, SCREEN, str(two), "--out", str(out)]
+    args = ["design", str(small_part), "--layouts", TOOL, SCREEN, str(two), str(mixed)]
+    args += ["--out", str(out)]
     args += ["--no-robot", "--step-deg", "40", "--time-limit-s", "10", "--no-progress"]
     assert main(args) == 0
     rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["layouts"]
     by = {r["layout"]: r for r in rows}
-    assert set(by) == {"tool-projector", "tool-screen", "two-fixed"}
-    assert by["tool-screen"]["poses"] is None and "not modelled" in by["tool-screen"]["limits"]
+    assert set(by) == {"tool-projector", "tool-screen", "two-fixed", "mixed"}
+    assert by["mixed"]["poses"] is None and "not modelled" in by["mixed"]["limits"]
+    assert by["tool-screen"]["poses"] is not None  # planned: 16 exposures a pose
+    assert by["tool-screen"]["exposures"] == 16 * by["tool-screen"]["poses"]
     for name in ("tool-projector", "two-fixed"):
         r = by[name]
         assert r["poses"] >= 1 and r["exposures"] >= r["poses"]

@@ -101,13 +101,23 @@ def _one(args: argparse.Namespace, part: Any, layout: design.Layout, bar: Any) -
     if why is not None:
         row.limits = f"not modelled: {why}"
         return row
-    from cell.compose.planner import planner_physics
+    from cell.compose.planner import planner_physics, planner_screen_physics
 
-    rule = planner_physics(
+    physics = dict(
         material=args.material, exposure_us=layout.exposure_us, pattern=args.pattern,
         levels=args.levels, colour=True, brightness_pct=80.0, band_dn=args.detect_dn,
         chi=args.threshold, size_mm=args.defect_mm, defects=None, aggregate="mean",
     )  # fmt: skip
+    light0 = layout.lights[0]
+    per_source = 1  # exposures a source takes at a pose
+    if light0.kind == "screen":
+        rule: Any = planner_screen_physics(
+            mount=_screen_pose(light0), fixed=not light0.on_tool,
+            screen_mm=design.screen_size_mm(light0), **physics,
+        )  # fmt: skip
+        per_source = rule.exposures
+    else:
+        rule = planner_physics(**physics)
     rigs = []
     extras: list[Any] = []
     for light in layout.lights:
@@ -143,7 +153,7 @@ def _one(args: argparse.Namespace, part: Any, layout: design.Layout, bar: Any) -
     )  # fmt: skip
     total = part.inspectable_area_mm2
     row.poses = len(plan.order)
-    row.exposures = int(sum(plan.exposures))
+    row.exposures = int(sum(plan.exposures)) * per_source
     row.claimed_pct = round(plan.coverage_pct, 2)
     row.reachable_pct = round(100 * plan.problem.reachable_area / plan.problem.total_area, 2)
     # a move whose straight joint path collides costs COLLIDING_MOVE_S in the tour; the cycle
@@ -159,7 +169,7 @@ def _one(args: argparse.Namespace, part: Any, layout: design.Layout, bar: Any) -
     title = f"{layout.name}: {row.poses} poses, {row.exposures} exposures, {row.claimed_pct:.1f}%"
     coverage_png(str(picture), part, plan.owner, labels, title)
     row.picture = str(picture)
-    if args.confirm > 0 and len(layout.lights) == 1:
+    if args.confirm > 0 and len(layout.lights) == 1 and light0.kind == "projector":
         from cell.compose.design import confirm
 
         sub = bar.__class__(total=2 * args.confirm, desc=f"  render {layout.name}", leave=False,
@@ -175,3 +185,15 @@ def _one(args: argparse.Namespace, part: Any, layout: design.Layout, bar: Any) -
         (args.out / f"{layout.name}.confirm.json").write_text(json.dumps(got, indent=1) + "\n")
     row.seconds = round(time.perf_counter() - t0, 1)
     return row
+
+
+def _screen_pose(light: Any) -> Any:
+    """A screen's pose: in the camera frame (on the tool) or in the part frame (fixed) [mm]."""
+    from cell.geometry.frames import tcp_in_part_mm
+    from cell.geometry.layout import DEFAULT_LAYOUT
+
+    if light.on_tool:
+        return light.mount.camera_to_source()
+    return tcp_in_part_mm(
+        light.mount.pose_base, DEFAULT_LAYOUT.part_centre_base_m, DEFAULT_LAYOUT.part_yaw_rad
+    )

@@ -112,3 +112,55 @@ class PhysicsRule:
 def planner_physics(**settings: Any) -> PhysicsRule:
     """The physics admissibility rule for ``cell plan --admissibility physics``."""
     return PhysicsRule(**settings)
+
+
+class ScreenRule(PhysicsRule):
+    """The physics rule under a pattern screen seen in reflection (sim/admissibility_screen.py):
+    ``mount`` is the screen's pose in the camera frame (a screen on the tool) or, with
+    ``fixed``, in the part frame [mm]; ``screen_mm`` its active area. Each pose takes
+    ``exposures`` (fringe phases along x and y, at each bracket)."""
+
+    def __init__(
+        self, *, mount: Any, fixed: bool, screen_mm: tuple[float, float], **settings: Any
+    ) -> None:
+        super().__init__(**settings)
+        import numpy as np
+
+        from sim import admissibility_screen
+
+        self._np = np
+        self._screen_mod = admissibility_screen
+        self._mount = np.asarray(mount, float)
+        self._fixed = fixed
+        self._size = (float(screen_mm[0]), float(screen_mm[1]))
+        probe = admissibility_screen.Screen(np.eye(4), self._size)
+        self.exposures = probe.exposures
+        self.label = self.label.replace("physics:", "physics (screen in reflection):")
+        self.label = self.label.split(" at ")[0] + (
+            f", fringes of {probe.period:g} mm x {probe.phases} phases x 2 axes, brackets "
+            f"{'/'.join(f'{b:g}' for b in probe.brackets)}"
+        )
+
+    def __call__(
+        self, centroid: Any, normal: Any, camera_to_part: Any, focal_px: float, light_mm: Any
+    ) -> tuple[Any, Any]:
+        np = self._np
+        adm = np.zeros(len(centroid), bool)
+        comb = np.zeros(len(centroid))
+        keys = np.round(camera_to_part.reshape(len(camera_to_part), -1), 6)
+        _, group = np.unique(keys, axis=0, return_inverse=True)
+        for g in range(int(group.max()) + 1 if len(group) else 0):
+            i = np.flatnonzero(group.reshape(-1) == g)
+            cam = camera_to_part[i[0]]
+            pose = self._mount if self._fixed else cam @ self._mount
+            screen = self._screen_mod.Screen(pose, self._size)
+            r = self._screen_mod.evaluate(
+                self._physics, screen, centroid[i], normal[i], camera_to_part[i], focal_px
+            )
+            adm[i], comb[i] = r.admissible, r.combined
+        return adm, comb
+
+
+def planner_screen_physics(**settings: Any) -> ScreenRule:
+    """The physics rule for a layout with a pattern screen (``cell design``)."""
+    return ScreenRule(**settings)

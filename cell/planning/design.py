@@ -77,17 +77,26 @@ def load_layout(path: str | Path) -> Layout:
 
 
 def unmodelled(layout: Layout) -> str | None:
-    """Why the planner's physics cannot plan this layout yet, or None. A point source (a
-    projector on the tool or fixed in the cell) is modelled, any number of them; a screen seen
-    in reflection is not evaluated by sim/admissibility.py yet."""
-    for light in layout.lights:
-        if light.kind == "screen":
-            return (
-                f"lights.{light.name}: a screen seen in reflection: sim/admissibility.py "
-                "evaluates point sources only so far (the screen's physics is in "
-                "sim/screen_reflection.py; its use by the planner is not built)"
-            )
+    """Why the planner's physics cannot plan this layout yet, or None. Point sources (a
+    projector on the tool or fixed in the cell), any number of them, or one pattern screen seen
+    in reflection (sim/admissibility_screen.py) are modelled; a screen beside other sources
+    is not (the screen rule evaluates one source)."""
+    screens = [s for s in layout.lights if s.kind == "screen"]
+    if screens and len(layout.lights) > 1:
+        return (
+            f"lights: a screen ({screens[0].name}) beside {len(layout.lights) - 1} other "
+            "sources: the screen's physics rule evaluates one source per layout"
+        )
     return None
+
+
+def screen_size_mm(light: LightSource) -> tuple[float, float]:
+    """A screen's active area: its resolution times its pixel pitch."""
+    assert light.pixel_pitch_mm is not None
+    return (
+        light.resolution_px[0] * light.pixel_pitch_mm,
+        light.resolution_px[1] * light.pixel_pitch_mm,
+    )
 
 
 def cycle_s(tour_s: float, exposures: int, exposure_us: float) -> float:
