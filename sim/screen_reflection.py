@@ -662,10 +662,14 @@ def traced_lookup(
     return out, front
 
 
-def _form_factor_cells(p: NDArray, n: NDArray, screen: ScreenSource, grid: int) -> NDArray:
-    """(N, grid, grid) integral of cos_p over each cell's solid angle (Lambert's polygon formula:
-    1/2 sum over edges of the edge's angle x N . the edge's plane normal), clamped at 0; 0 for a
-    point behind the screen."""
+def cell_vectors(points: ArrayLike, screen: ScreenSource, grid: int = DIFFUSE_GRID) -> NDArray:
+    """(N, grid^2, 3) vector irradiance of each screen cell at the points (cells row by row, row
+    0 at the top): Lambert's polygon formula 1/2 sum over the cell's edges of the edge's angle x
+    its plane's unit normal, so that the integral of cos over the cell's solid angle, seen from
+    a point with normal N, is N . vector (exact while the cell is above the point's horizon; a
+    negative dot is clamped to 0). It does not depend on N, so the GL renderer forms it at the
+    mesh's vertices and interpolates it over each face. 0 for a point behind the screen."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     w, h = screen.size_mm
     ex, ey, ez = screen.axes
     xs = (np.arange(grid + 1) / grid - 0.5) * w
@@ -676,17 +680,23 @@ def _form_factor_cells(p: NDArray, n: NDArray, screen: ScreenSource, grid: int) 
     def edge(a: NDArray, b: NDArray) -> NDArray:
         cr = np.cross(a, b)
         s = np.linalg.norm(cr, axis=-1)
-        ang = np.arctan2(s, _dot(a, b))
-        return ang * np.einsum("...i,...i->...", cr / np.maximum(s, 1e-300)[..., None],
-                               n.reshape(-1, 1, 1, 3))  # fmt: skip
+        return (np.arctan2(s, _dot(a, b)) / np.maximum(s, 1e-300))[..., None] * cr
 
-    hor = edge(d[:, :, :-1], d[:, :, 1:])  # (N, G+1, G): along x, left to right
-    ver = edge(d[:, :-1, :], d[:, 1:, :])  # (N, G, G+1): along -y, top to bottom
+    hor = edge(d[:, :, :-1], d[:, :, 1:])  # (N, G+1, G, 3): along x, left to right
+    ver = edge(d[:, :-1, :], d[:, 1:, :])  # (N, G, G+1, 3): along -y, top to bottom
     # cell (r, c) clockwise as seen from the front (x right, y up): top edge left to right,
     # right edge top to bottom, bottom edge right to left, left edge bottom to top
-    cell = hor[:, :-1, :] + ver[:, :, 1:] - hor[:, 1:, :] - ver[:, :, :-1]
-    infront = (_dot(p - screen.centre, ez) > 0)[:, None, None]
-    return np.where(infront, np.maximum(0.5 * cell, 0), 0.0)
+    cell = 0.5 * (hor[:, :-1] + ver[:, :, 1:] - hor[:, 1:] - ver[:, :, :-1])
+    infront = (_dot(p - screen.centre, ez) > 0)[:, None, None, None]
+    return np.where(infront, cell, 0.0).reshape(len(p), grid * grid, 3)
+
+
+def _form_factor_cells(p: NDArray, n: NDArray, screen: ScreenSource, grid: int) -> NDArray:
+    """(N, grid, grid) integral of cos over each cell's solid angle, clamped at 0 (kept for the
+    planner's tests, which import it; :func:`cell_vectors` is the public form)."""
+    phi = cell_vectors(p, screen, grid)
+    ff = np.maximum(np.einsum("nci,ni->nc", phi, np.asarray(n, dtype=np.float64)), 0)
+    return ff.reshape(len(phi), grid, grid)
 
 
 def prefiltered_radiance(
@@ -701,11 +711,14 @@ def prefiltered_radiance(
     taps: int = MAX_TAPS,
     grid: int = DIFFUSE_GRID,
     mips: ScreenMips | None = None,
+    vectors: NDArray | None = None,
     parts: bool = False,
 ) -> Any:
     """Fast radiance (N, 3) towards the viewer (the module docstring says how, and where it
     departs from :func:`reflected_radiance`). ``mips``: a prebuilt blur stack of the screen's image
-    (the screen's own, built once, otherwise). ``parts=True`` returns (specular, diffuse) separately."""
+    (the screen's own, built once, otherwise). ``vectors``: the cells' vector irradiance at the
+    points (:func:`cell_vectors`; the GL renderer's are interpolated from the mesh's vertices),
+    computed at the points otherwise. ``parts=True`` returns (specular, diffuse) separately."""
     p, n, v = (np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in (points, normals, view_dirs))
     alb = _albedo(material, albedo, (len(p),)).reshape(-1)
     mips = screen.mips() if mips is None else mips
@@ -714,9 +727,10 @@ def prefiltered_radiance(
     a = table_lookup(brdf_table(material, g), np.clip(nv, 0, 1))
     ok = front & (nv > 0)
     spec = np.where(ok[:, None], a[:, None] * mean, 0.0) * screen.radiance
-    ff = _form_factor_cells(p, n, screen, grid)
-    means = grid_means(screen.image, grid)
-    irr = np.einsum("nrc,rci->ni", ff, means) * screen.radiance
+    phi = cell_vectors(p, screen, grid) if vectors is None else vectors
+    ff = np.maximum(np.einsum("nci,ni->nc", phi, n), 0)
+    means = grid_means(screen.image, grid).reshape(-1, 3)
+    irr = ff @ means * screen.radiance
     diff = np.where((nv > 0)[:, None], ((1 - material.s) * alb / math.pi)[:, None] * irr, 0.0)
     if parts:
         return spec, diff

@@ -200,7 +200,7 @@ class NumpyMeshRenderer:
         else:
             ns = ng
         if scene.screen is not None:
-            return self._shade_screen(scene, p, ng, ns)
+            return self._shade_screen(scene, p, tri, ng, ns)
         proj = scene.the_projector()
         cam = scene.camera_pose[:3, 3]
         proj_pos = proj.pose[:3, 3]
@@ -227,7 +227,9 @@ class NumpyMeshRenderer:
         e = gain * (scene.reference_mm / dist) ** 2
         return np.where(ok[:, None], (f * cos * e)[:, None] * light, 0.0)
 
-    def _shade_screen(self, scene: MeshScene, p: NDArray, ng: NDArray, ns: NDArray) -> NDArray:
+    def _shade_screen(
+        self, scene: MeshScene, p: NDArray, tri: NDArray, ng: NDArray, ns: NDArray
+    ) -> NDArray:
         """Radiance x exposure of sub-samples lit by the scene's screen (seen in reflection)."""
         part, screen = scene.part, scene.screen
         assert screen is not None
@@ -236,7 +238,14 @@ class NumpyMeshRenderer:
         m = part.material
         albedo = np.where(colour, m.defect_albedo, m.albedo)
         if self.screen_method == "fast":
-            rad = sr.prefiltered_radiance(p, normal, view, screen, m, albedo=albedo, g=scene.g)
+            # the cells' vector irradiance interpolated from the face's corners, as in GL
+            mesh = part.mesh
+            bary = trimesh.triangles.points_to_barycentric(mesh.triangles[tri], p)
+            corners = sr.cell_vectors(part.vertices_mm[part.faces[tri]].reshape(-1, 3), screen)
+            phi = np.einsum("nk,nkci->nci", bary, corners.reshape(len(p), 3, *corners.shape[1:]))
+            rad = sr.prefiltered_radiance(
+                p, normal, view, screen, m, albedo=albedo, g=scene.g, vectors=phi
+            )
         else:
             rad = sr.reflected_radiance(
                 p, normal, view, screen, m, self.screen_samples, albedo=albedo, g=scene.g,

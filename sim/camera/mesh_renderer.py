@@ -160,8 +160,8 @@ class MeshRenderer:
 
     # -------------------------------------------------------------------------------- uploads
 
-    def _program(self, frag: str, defines: dict[str, Any]) -> Any:
-        prog = self._cache.get_program("mesh_camera_vert.glsl", frag, defines=defines)
+    def _program(self, frag: str, defines: dict[str, Any], vert: str = "mesh_camera_vert.glsl"):
+        prog = self._cache.get_program(vert, frag, defines=defines)
         if not prog._in_context():
             prog._add_to_context()
         return prog
@@ -395,7 +395,7 @@ class MeshRenderer:
         defines: dict[str, Any] = {"MESH_MAX_DEFECTS": MAX_DEFECTS}
         if scene.screen is not None:
             defines.update(self._screen.defines())
-            prog = self._program("mesh_screen_frag.glsl", defines)
+            prog = self._program("mesh_screen_frag.glsl", defines, "mesh_screen_vert.glsl")
         else:
             if q.prefilter:
                 defines["MESH_PREFILTER"] = 1

@@ -40,23 +40,27 @@ class ScreenUploads:
     stacks of the last few images (building one costs ~0.3-0.9 s, uploading one ~20 ms)."""
 
     def __init__(self) -> None:
-        self._stacks: dict[str, sr.ScreenMips] = {}
+        self._stacks: dict[str, tuple[sr.ScreenMips, np.ndarray]] = {}
         self._key: str | None = None
 
     def forget(self) -> None:
         self._key = None
 
-    def stack(self, screen: sr.ScreenSource) -> sr.ScreenMips:
+    def stack(self, screen: sr.ScreenSource) -> tuple[sr.ScreenMips, np.ndarray]:
+        """The image's blur stack and its cell means (grid^2, 3), built once per image."""
         key = screen.image_hash()
-        mips = self._stacks.pop(key, None) or screen.mips()
-        self._stacks[key] = mips  # most recent last
+        kept = self._stacks.pop(key, None)
+        if kept is None:
+            means = sr.grid_means(screen.image, sr.DIFFUSE_GRID).reshape(-1, 3)
+            kept = (screen.mips(), means)
+        self._stacks[key] = kept  # most recent last
         while len(self._stacks) > STACKS_KEPT:
             self._stacks.pop(next(iter(self._stacks)))
-        return mips
+        return kept
 
     def upload(self, gl: Any, texture: Any, unit: int, screen: sr.ScreenSource) -> None:
         key = screen.image_hash()
-        mips = self.stack(screen)
+        mips, _ = self.stack(screen)
         if key == self._key:
             return
         data = np.ascontiguousarray(mips.layers, dtype=np.float32)  # (K, H, W, 3)
@@ -89,11 +93,10 @@ class ScreenUploads:
     def uniforms(self, scene: MeshScene, unit: int) -> dict[str, Any]:
         screen = scene.screen
         assert screen is not None
-        mips = self.stack(screen)
+        mips, means = self.stack(screen)
         ex, ey, ez = screen.axes
         m = scene.part.material
         table = sr.brdf_table(m, scene.g, sr.BRDF_TABLE_BINS)
-        means = sr.grid_means(screen.image, sr.DIFFUSE_GRID).reshape(-1, 3)
         return {
             "u_scr_pos": screen.centre,
             "u_scr_x": ex,

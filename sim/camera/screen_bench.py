@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         for name in args.presets.split(","):
             q = PRESETS[name]
             with MeshRenderer(q) as r:
-                t = _time(lambda r=r: r.render(scene), args.repeats)
+                t = _time(lambda r=r, s=scene: r.render(s), args.repeats)
                 img = r.render(scene)
             err = rel_rmse(img, mts) if mts is not None else float("nan")
             fast = ref = float("nan")

@@ -8,7 +8,8 @@
 // Gaussian blurs half an octave apart, dark beyond the screen) along the footprint's major axis,
 // each tap a microfacet slope traced to the screen,
 // times the lobe's directional albedo A(N.V) from a table; plus the diffuse term from the exact
-// form factors of SCR_GRID x SCR_GRID cells of the screen times their mean radiance.
+// form factors of SCR_GRID x SCR_GRID cells of the screen (their vector irradiance formed at the
+// vertices and interpolated, N . vector here) times their mean radiance.
 // Output: linear radiance x exposure (sensor units), float32, never NaN or Inf.
 // Defines: MESH_MAX_DEFECTS, SCR_TAPS, SCR_GRID, SCR_BINS (the albedo table's bins).
 
@@ -18,6 +19,7 @@
 in vec3 v_pos;
 in vec3 v_normal;
 flat in vec3 v_fnormal;
+in vec3 v_phi[SCR_GRID * SCR_GRID];  // the cells' vector irradiance (mesh_screen_vert.glsl)
 
 uniform vec3 u_cam_pos;
 uniform vec4 u_mat;          // n, k, m, s
@@ -34,7 +36,6 @@ uniform float u_scr_sigma0;  // blur of layer 0 [texels]; each next layer sqrt(2
 uniform sampler3D u_scr_stack;
 uniform float u_scr_gain;    // radiance of a white pixel x exposure
 uniform float u_scr_table[SCR_BINS];
-uniform vec3 u_scr_corners[(SCR_GRID + 1) * (SCR_GRID + 1)];  // row 0 at the top, part frame
 uniform vec3 u_scr_means[SCR_GRID * SCR_GRID];
 
 layout(location = 0) out vec4 frag;
@@ -150,36 +151,12 @@ vec3 traced(vec3 p, vec3 N, vec3 V, vec3 t1, vec3 t2, vec2 xy0, float dist0, vec
     return acc / wsum;
 }
 
-// Angle of the edge a -> b times N . (a x b) / |a x b| (Lambert's polygon formula's term).
-float edge_term(vec3 a, vec3 b, vec3 n)
+// Irradiance from the screen (white = 1): sum over cells of max(0, N . the cell's vector
+// irradiance, interpolated from the vertices) x the cell's mean.
+vec3 diffuse_irradiance(vec3 n)
 {
-    vec3 cr = cross(a, b);
-    float s = length(cr);
-    return s > 1e-30 ? atan(s, dot(a, b)) * dot(cr, n) / s : 0.0;
-}
-
-// Irradiance from the screen (white = 1): sum over cells of max(0, integral of cos) x mean.
-vec3 diffuse_irradiance(vec3 p, vec3 n)
-{
-    if (dot(p - u_scr_pos, u_scr_z) <= 0.0) return vec3(0.0);
-    const int G = SCR_GRID;
-    vec3 d[(SCR_GRID + 1) * (SCR_GRID + 1)];
-    for (int i = 0; i < (G + 1) * (G + 1); ++i) d[i] = normalize(u_scr_corners[i] - p);
-    float hor[(SCR_GRID + 1) * SCR_GRID];  // row r, from column c to c + 1
-    float ver[SCR_GRID * (SCR_GRID + 1)];  // column c, from row r to r + 1
-    for (int r = 0; r <= G; ++r)
-        for (int c = 0; c < G; ++c) hor[r * G + c] = edge_term(d[r * (G + 1) + c], d[r * (G + 1) + c + 1], n);
-    for (int r = 0; r < G; ++r)
-        for (int c = 0; c <= G; ++c)
-            ver[r * (G + 1) + c] = edge_term(d[r * (G + 1) + c], d[(r + 1) * (G + 1) + c], n);
     vec3 e = vec3(0.0);
-    for (int r = 0; r < G; ++r) {
-        for (int c = 0; c < G; ++c) {
-            float cell = hor[r * G + c] + ver[r * (G + 1) + c + 1] - hor[(r + 1) * G + c]
-                - ver[r * (G + 1) + c];
-            e += max(0.5 * cell, 0.0) * u_scr_means[r * G + c];
-        }
-    }
+    for (int c = 0; c < SCR_GRID * SCR_GRID; ++c) e += max(dot(n, v_phi[c]), 0.0) * u_scr_means[c];
     return e;
 }
 
@@ -214,7 +191,7 @@ void main()
                 spec = albedo_table(clamp(nv, 0.0, 1.0))
                     * traced(p, N, V, t1, t2, xy0, dist0, j1, j2);
             }
-            vec3 diff = (1.0 - u_mat.w) * albedo / PI * diffuse_irradiance(p, N);
+            vec3 diff = (1.0 - u_mat.w) * albedo / PI * diffuse_irradiance(N);
             rad = u_scr_gain * (spec + diff);
         }
     }
