@@ -107,12 +107,15 @@ class CellController:
         """Queue a PackML command (CLI, HMI); it is applied at the next scan."""
         self._pending.append((command, why))
 
-    def acknowledge(self, codes: Iterable[AlarmCode] | None, by: str) -> list[Alarm]:
+    def acknowledge(
+        self, codes: Iterable[AlarmCode] | None, by: str, ids: Iterable[int] | None = None
+    ) -> list[Alarm]:
         """An operator ``by`` acknowledges these alarms (all if None), from whichever face (HMI,
-        OPC UA, ``cell ctl``): every open occurrence of each code, active or cleared, is marked
-        at once in the status store and its journal; returns those acknowledged now. An
-        acknowledgement changes no condition and no state: a latched alarm stays until reset."""
-        done = self.status.acknowledge(codes, by)
+        OPC UA, ``cell ctl``): every open occurrence of each code (or only the occurrences
+        ``ids``), active or cleared, is marked at once in the status store and its journal;
+        returns those acknowledged now. An acknowledgement changes no condition and no state: a
+        latched alarm stays until reset."""
+        done = self.status.acknowledge(codes, by, ids)
         for alarm in done:
             log.info("alarm %s acknowledged by %s", alarm.code.name, alarm.acknowledged_by)
         return done

@@ -351,22 +351,31 @@ class CellStatus:
         return True
 
     def acknowledge(
-        self, codes: Iterable[AlarmCode] | None = None, by: str | None = None
+        self,
+        codes: Iterable[AlarmCode] | None = None,
+        by: str | None = None,
+        ids: Iterable[int] | None = None,
     ) -> list[Alarm]:
         """The operator ``by`` has seen these alarms (all if None): each open occurrence of
-        them, active (it stays until reset) or cleared (it closes). Returns the occurrences
-        acknowledged now (those acknowledged before are left as they were)."""
+        them, active (it stays until reset) or cleared (it closes); ``ids`` narrows it to those
+        occurrences (``Alarm.id``). Returns the occurrences acknowledged now (those acknowledged
+        before are left as they were)."""
         wanted = None if codes is None else {AlarmCode(c) for c in codes}
+        only = None if ids is None else set(ids)
+
+        def chosen(alarm: Alarm) -> bool:
+            return (wanted is None or alarm.code in wanted) and (only is None or alarm.id in only)
+
         who = (by or "").strip()[:64] or "(not named)"
         now = self._clock()
         done: list[Alarm] = []
         for code, alarm in list(self._alarms.items()):
-            if (wanted is None or code in wanted) and not alarm.acknowledged:
+            if chosen(alarm) and not alarm.acknowledged:
                 acked = self._acked(alarm, now, who)
                 self._alarms[code] = acked
                 done.append(acked)
         for key, alarm in list(self._cleared_unacked.items()):
-            if wanted is None or alarm.code in wanted:
+            if chosen(alarm):
                 done.append(self._acked(alarm, now, who))
                 del self._cleared_unacked[key]
         self._notify()

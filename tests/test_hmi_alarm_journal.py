@@ -7,6 +7,7 @@ from __future__ import annotations
 import aiohttp
 import pytest
 from fakes import FakePlc, ScriptedInspector, scans
+from test_hmi_api import client, rig  # noqa: F401  (the HMI rig on the Fake PLC)
 
 from cell.clock import ManualClock
 from cell.config import CellSettings
@@ -162,3 +163,24 @@ async def test_history_and_acknowledgements_survive_a_restart_of_controller_and_
             }
     finally:
         await hmi.close()
+
+
+async def test_a_row_acknowledges_its_own_occurrence_only(rig):  # noqa: F811
+    """The same alarm twice: an earlier occurrence cleared before anyone saw it and a new active
+    one. The page's Ack on one row acknowledges that occurrence, not the other."""
+    status = rig.ctl.status
+    status.raise_alarm(AlarmCode.DOOR_OPEN, "door opened while running")
+    status.reset_alarms()
+    status.raise_alarm(AlarmCode.DOOR_OPEN, "door opened again")
+    (old,) = status.snapshot().cleared_unacked
+    (new,) = status.snapshot().alarms
+    async with client(rig, "olga") as c:
+        r = await c.post("/api/alarms/ack", {"id": new.id})
+        assert r.status == 200 and [a["id"] for a in (await r.json())["alarms"]] == [new.id]
+        assert [a.id for a in status.snapshot().cleared_unacked] == [old.id]  # still open
+        again = await c.post("/api/alarms/ack", {"id": new.id})  # active, acknowledged already
+        assert again.status == 200 and (await again.json())["alarms"] == []
+        assert (await c.post("/api/alarms/ack", {"id": 9999})).status == 404
+        assert (await c.post("/api/alarms/ack", {"id": "x"})).status == 400
+        r = await c.post("/api/alarms/ack", {"id": old.id})
+        assert r.status == 200 and status.snapshot().cleared_unacked == ()

@@ -136,25 +136,44 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
 
     @needs(Right.ACKNOWLEDGE)
     async def acknowledge(request: web.Request) -> web.StreamResponse:
-        """``{"code": N}`` or ``{"codes": [N, ...]}``: every open occurrence of each, through
-        the controller (as OPC UA and ``cell ctl`` do); a code with none open is a 404 and a
-        list with one acknowledges nothing."""
+        """``{"id": N}`` (one occurrence, as the page's rows send it), ``{"code": N}`` or
+        ``{"codes": [N, ...]}`` (every open occurrence of each), through the controller as OPC
+        UA and ``cell ctl`` do; nothing open to match is a 404, and a list with one such code
+        acknowledges nothing."""
         body = await hmi.json_body(request)
         if isinstance(body, web.Response):
             return body
-        raw = body["codes"] if "codes" in body else [body.get("code")]
-        open_codes = {int(a.code) for a in hmi.status.open_alarms()}
-        if not isinstance(raw, list) or not raw or len(raw) > len(AlarmCode):
-            return refuse(400, "send code: N or codes: [N, ...]")
-        bad = [
-            c for c in raw if isinstance(c, bool) or not isinstance(c, int) or c not in open_codes
-        ]
-        if bad:
-            return refuse(404, f"no open alarm {bad[0]!r} to acknowledge")
+        open_alarms = hmi.status.open_alarms()
         s = request[SESSION_KEY]
-        done = hmi.controller.acknowledge([AlarmCode(c) for c in raw], s.user)
+        if "id" in body:
+            oid = body["id"]
+            if isinstance(oid, bool) or not isinstance(oid, int):
+                return refuse(400, "id must be an alarm occurrence's id")
+            if oid not in {a.id for a in open_alarms}:
+                return refuse(404, f"no open alarm occurrence {oid} to acknowledge")
+            done = hmi.controller.acknowledge(None, s.user, ids=[oid])
+        else:
+            raw = body["codes"] if "codes" in body else [body.get("code")]
+            open_codes = {int(a.code) for a in open_alarms}
+            if not isinstance(raw, list) or not raw or len(raw) > len(AlarmCode):
+                return refuse(400, "send id: N, code: N or codes: [N, ...]")
+            bad = [
+                c
+                for c in raw
+                if isinstance(c, bool) or not isinstance(c, int) or c not in open_codes
+            ]
+            if bad:
+                return refuse(404, f"no open alarm {bad[0]!r} to acknowledge")
+            done = hmi.controller.acknowledge([AlarmCode(c) for c in raw], s.user)
         for a in done:
-            audit(request, "acknowledge", alarm=a.code.name, code=int(a.code), alarm_state=a.state)
+            audit(
+                request,
+                "acknowledge",
+                alarm=a.code.name,
+                code=int(a.code),
+                occurrence=a.id,
+                alarm_state=a.state,
+            )
         hmi.hub.poke()
         acked = [a.to_dict() for a in done]
         return web.json_response(

@@ -109,7 +109,7 @@ function alarmRows(view) {
     const btn = el("button", { type: "button", "data-testid": "alarm-ack", "data-code": a.code, text: "Ack" });
     btn.disabled = !canAck || a.acknowledged_at !== null;
     btn.onclick = async () => {
-      const r = await api("/api/alarms/ack", { code: a.code });
+      const r = await api("/api/alarms/ack", { id: a.id });  // this occurrence only
       say("ack-msg", r.ok ? `${a.name} acknowledged` : r.data.error, !r.ok);
     };
     const acked = a.acknowledged_at ? ` by ${a.acknowledged_by} ${fmtClock(a.acknowledged_at)}` : "";
