@@ -8,6 +8,7 @@ moves); a part asking for it, or for an unknown id, is INCOMPLETE with the reaso
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -95,13 +96,24 @@ class RecipeInspector:
         recipe = ready.plan.recipe
         pid = None
         if self.store is not None:
-            pid = self.store.begin_part(
-                part.serial,
-                recipe.id,
-                recipe.name,
-                recipe.version,
-                ready.golden.version if ready.golden else None,
+            # off the event loop: a store locked by another writer waits out its busy timeout
+            # (10 s) there, and the scan loop must keep scanning (found by the fault matrix)
+            begin = asyncio.ensure_future(
+                asyncio.to_thread(
+                    self.store.begin_part,
+                    part.serial,
+                    recipe.id,
+                    recipe.name,
+                    recipe.version,
+                    ready.golden.version if ready.golden else None,
+                )
             )
+            try:
+                pid = await asyncio.shield(begin)
+            except asyncio.CancelledError:  # the row is written all the same: end it
+                with contextlib.suppress(Exception):
+                    self.store.finish_part(await begin, Verdict.INCOMPLETE, "interrupted", 0.0)
+                raise
         try:
             record = await self.engine.run(ready.plan, ready.golden, part)
         except asyncio.CancelledError:
