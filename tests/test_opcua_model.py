@@ -5,6 +5,7 @@ condition (AddComment, Acknowledge, Confirm, shelving)."""
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import math
 from collections.abc import AsyncIterator
@@ -371,7 +372,15 @@ async def test_an_alarm_as_a_condition_comment_acknowledge_confirm_and_shelve(tm
         assert (await child("ShelvingState", "CurrentState")).Text == "TimedShelved"
         assert 0 < await child("ShelvingState", "UnshelveTime") <= 60_000.0
         await eventually(lambda: handler.events[-1].SuppressedOrShelved is True)
-        clock.t += 61.0  # the face's once-a-second tick ends it
+        clock.t += 30.0  # the face's once-a-second tick counts UnshelveTime down...
+        remaining = await cond.get_child(["0:ShelvingState", "0:UnshelveTime"])
+
+        async def counted_down() -> None:
+            while await remaining.read_value() > 30_000.0:  # noqa: ASYNC110 - the server's tick
+                await asyncio.sleep(0.05)
+
+        await asyncio.wait_for(counted_down(), 5.0)
+        clock.t += 31.0  # ...and ends the shelve
         await eventually(lambda: handler.events[-1].SuppressedOrShelved is False, 5.0)
         assert (await child("ShelvingState", "CurrentState")).Text == "Unshelved"
         # The door closes and a reset clears it: no longer retained (acked and confirmed).
@@ -473,6 +482,19 @@ async def test_a_cleared_unacknowledged_alarm_stays_a_condition_until_acknowledg
         await eventually(lambda: getattr(handler.events[-1], "AckedState/Id") is True)
         assert handler.events[-1].ClientUserId == "op"
         assert door  # it was raised as a condition first
+        # Admin.AlarmHistory: the journal's occurrence, cleared and acknowledged.
+        history_node = c.get_node(ua.NodeId("PackML.Admin.AlarmHistory", cidx))
+
+        async def in_history() -> Any:
+            while True:
+                records = await history_node.read_value()
+                found = [r for r in records if int(AlarmCode.DOOR_OPEN) == r.ID]
+                if found and found[0].AckDateTime.year > 1601:
+                    return found[0]
+                await asyncio.sleep(0.05)
+
+        record = await asyncio.wait_for(in_history(), 5.0)
+        assert record.Trigger is False
         # Acknowledged in another face: the condition says by whom.
         plc.set(estop_ok=False)
         await settle(ctl)

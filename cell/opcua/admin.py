@@ -9,6 +9,7 @@ mode (Produce), so only that row of the [mode][state] arrays ever counts.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Any
@@ -17,7 +18,9 @@ from asyncua import ua
 
 from cell.hmi.alarms import priority_of
 from cell.packml import State
-from cell.status import Alarm, PartResult, StatusSnapshot
+from cell.status import Alarm, CellStatus, PartResult, StatusSnapshot
+
+log = logging.getLogger(__name__)
 
 MODES = 4  # ProductionMaintenanceModeEnum: 0 Invalid, 1 Produce, 2 Maintenance, 3 Manual
 PRODUCE = 1
@@ -37,6 +40,7 @@ def _unit(code: str, name: str) -> ua.EUInformation:
 PIECES = _unit("H87", "pcs")
 SECONDS = _unit("SEC", "s")
 _NULL_TIME = datetime(1601, 1, 1, tzinfo=UTC)  # OPC UA's "no time"
+HISTORY = 20  # Admin.AlarmHistory: the journal's newest occurrences (AlarmHistoryExtent)
 
 
 class StateClock:
@@ -98,7 +102,7 @@ def counts(figures: dict[str, Any], classes: Any) -> dict[str, list[Any]]:
 
 def alarm_record(alarm: Alarm | None, acked_at: float | None) -> Any:
     """A PackMLAlarmDataType: ID the alarm code, Category its HMI priority, Trigger whether it
-    is active; None: the empty record (no stop reason)."""
+    is active (still, for a journal entry); None: the empty record (no stop reason)."""
     make = ua.PackMLAlarmDataType  # type: ignore[attr-defined]  # made by the nodeset import
     if alarm is None:
         return make(
@@ -117,7 +121,7 @@ def alarm_record(alarm: Alarm | None, acked_at: float | None) -> Any:
         Category=priority_of(alarm.code),
         DateTime=datetime.fromtimestamp(alarm.raised_at, UTC),
         AckDateTime=_NULL_TIME if acked_at is None else datetime.fromtimestamp(acked_at, UTC),
-        Trigger=True,
+        Trigger=bool(getattr(alarm, "active", True)),
     )
 
 
@@ -154,3 +158,25 @@ def recipe_version(result: PartResult) -> str:
     if version is None:
         version = result.details.get("recipe_version")
     return "" if version is None else str(version)
+
+
+class AlarmHistory:
+    """Admin.AlarmHistory: the journal's newest occurrences (across restarts), read again only
+    when an open alarm changed."""
+
+    def __init__(self) -> None:
+        self._key: tuple[Any, ...] | None = None
+
+    def records(self, snap: StatusSnapshot, status: CellStatus) -> list[Any] | None:
+        """The records, or None: nothing changed (or a journal that cannot be read, logged;
+        the last history stays served)."""
+        key = tuple((a.code, a.raised_at, a.acknowledged, a.active) for a in snap.open_alarms)
+        if key == self._key:
+            return None
+        self._key = key
+        try:
+            history = status.alarm_history(limit=HISTORY)
+        except Exception:
+            log.exception("OPC UA: the alarm journal could not be read")
+            return None
+        return [alarm_record(a, a.acknowledged_at) for a in history]

@@ -305,12 +305,16 @@ class Conditions:
                 cond.event_ids.clear()
 
     async def tick(self) -> None:
-        """End the timed shelves that ran out."""
+        """End the timed shelves that ran out; count the others' UnshelveTime down."""
         now = self._clock()
         for cond in self.by_code.values():
             if cond.unshelve_at is not None and now >= cond.unshelve_at:
                 cond.shelving, cond.unshelve_at = "Unshelved", None
                 await self.event(cond)
+            elif cond.unshelve_at is not None:
+                await self._write(
+                    cond, "ShelvingState.UnshelveTime", self._unshelve_ms(cond), V.Double
+                )
 
     # ------------------------------------------------------------------ methods
     def _condition(self, parent: ua.NodeId) -> Condition | ua.StatusCode:

@@ -99,6 +99,7 @@ class OpcUaServer:
         self._machines: StateMachines | None = None
         self._state_clock = admin.StateClock(self.status.snapshot().state, clock)
         self._states: list[State] = []  # every state since the last publish, in order
+        self._history = admin.AlarmHistory()
         self._latest: StatusSnapshot | None = None
         self._wake = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
@@ -265,6 +266,9 @@ class OpcUaServer:
         await self._var(admin_node, "PackML.Admin.StopReason", none, x, pidx, spec.ALARM_DT)
         await self._var(admin_node, "PackML.Admin.Alarm", [], x, pidx, spec.ALARM_DT, 1)
         await self._var(admin_node, "PackML.Admin.AlarmExtent", len(AlarmCode), V.Int32, pidx)
+        await self._var(admin_node, "PackML.Admin.AlarmHistory", [], x, pidx, spec.ALARM_DT, 1)
+        extent = admin.HISTORY
+        await self._var(admin_node, "PackML.Admin.AlarmHistoryExtent", extent, V.Int32, pidx)
         # The cell's own figures beside them (the cell's namespace).
         for path, value, vt in (
             ("PackML.Status.StateCurrent", 0, V.Int32),
@@ -432,6 +436,9 @@ class OpcUaServer:
         stop, records = admin.alarm_records(snap)
         await self._set("PackML.Admin.StopReason", stop)
         await self._set("PackML.Admin.Alarm", records)
+        journal = self._history.records(snap, self.status)
+        if journal is not None:
+            await self._set("PackML.Admin.AlarmHistory", journal)
         for key, path in (
             ("cycle_last_s", "PackML.Admin.CycleTimeLast"),
             ("cycle_mean_s", "PackML.Admin.CycleTimeMean"),
