@@ -34,9 +34,18 @@ from sim.camera.mitsuba_engine import MitsubaEngine, _mitsuba
 class MeshScreenMitsuba:
     """Renders a screen-lit :class:`MeshScene` with Mitsuba 3: ``spp`` samples per pixel."""
 
-    def __init__(self, spp: int = 256, variant: str | None = None, seed: int = 0) -> None:
+    def __init__(
+        self,
+        spp: int = 256,
+        variant: str | None = None,
+        seed: int = 0,
+        crop: tuple[int, int, int, int] | None = None,
+    ) -> None:
+        """``crop`` (x, y, width, height): render only that window of the sensor (the film's
+        crop), at the full image's pixel scale."""
         if spp < 1:
             raise ValueError(f"spp must be >= 1, got {spp}")
+        self.crop = crop
         self.spp = spp
         self.variant = variant
         self.seed = seed
@@ -63,6 +72,16 @@ class MeshScreenMitsuba:
         fov_y = math.degrees(2 * math.atan(k.height_px / 2 / k.focal_px))
         T = mi.ScalarTransform4f
         m = scene.part.material
+        film: dict[str, Any] = {
+            "type": "hdrfilm",
+            "width": k.width_px,
+            "height": k.height_px,
+            "rfilter": {"type": "box"},
+            "pixel_format": "rgb",
+        }
+        if self.crop is not None:
+            x, y, w, h = self.crop
+            film.update(crop_offset_x=x, crop_offset_y=y, crop_width=w, crop_height=h)
         return {
             "type": "scene",
             "integrator": {"type": "path", "max_depth": 2},
@@ -77,13 +96,7 @@ class MeshScreenMitsuba:
                     target=(origin + 300.0 * forward).tolist(),
                     up=(-down).tolist(),
                 ),
-                "film": {
-                    "type": "hdrfilm",
-                    "width": k.width_px,
-                    "height": k.height_px,
-                    "rfilter": {"type": "box"},
-                    "pixel_format": "rgb",
-                },
+                "film": film,
                 "sampler": {"type": "multijitter", "sample_count": self.spp},
             },
             "part": {

@@ -89,6 +89,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--presets", default="draft,standard")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--numpy", default="", help="sizes also rendered by the numpy methods")
+    ap.add_argument(
+        "--crops",
+        type=int,
+        default=0,
+        help="also compare windows of this many pixels at the largest size with Mitsuba",
+    )
     args = ap.parse_args(argv)
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     from sim.camera.mesh_mitsuba import MeshScreenMitsuba
@@ -129,7 +135,44 @@ def main(argv: list[str] | None = None) -> int:
                 f"{size:>6} {name:>9} {t:>7.3f} {err:>10.4f} {noise / math.sqrt(2):>13.4f} "
                 f"{ms:>9.1f} {fast:>10.4f} {ref:>9.4f}"
             )
+    if args.crops:
+        crop_table(max(sizes), args.crops, args.spp, args.presets.split(","))
     return 0
+
+
+def crop_windows(size: int, side: int) -> list[tuple[str, tuple[int, int, int, int]]]:
+    """Three windows of the emblem: its hub, a point on its upper half, its ring's right side."""
+    c = size // 2
+    px_per_mm = size / 120.0  # the field is 120 mm across at the part
+    out = []
+    for name, (x_mm, y_mm) in (("hub", (0.0, 0.0)), ("upper", (0.0, -22.0)), ("ring", (44.0, 0.0))):
+        x, y = round(c + x_mm * px_per_mm - side / 2), round(c + y_mm * px_per_mm - side / 2)
+        out.append((name, (x, y, side, side)))
+    return out
+
+
+def crop_table(size: int, side: int, spp: int, presets: list[str]) -> None:
+    """Windows of the full-size image against Mitsuba rendering the same windows (its film's
+    crop) at the full image's pixel scale: the error at the resolution a shift runs at."""
+    from sim.camera.mesh_mitsuba import MeshScreenMitsuba
+    from sim.camera.mesh_renderer import MeshRenderer
+
+    scene = bench_scene(size)
+    images = {}
+    for name in presets:
+        with MeshRenderer(PRESETS[name]) as r:
+            images[name] = r.render(scene)
+    print(f"{'window':>8} {'preset':>9} {'vs_mitsuba':>10} {'mitsuba_noise':>13} {'mitsuba_s':>9}")
+    for wname, (x, y, w, h) in crop_windows(size, side):
+        t0 = time.perf_counter()
+        a = MeshScreenMitsuba(spp, seed=0, crop=(x, y, w, h)).render(scene)
+        ms = time.perf_counter() - t0
+        b = MeshScreenMitsuba(spp, seed=1, crop=(x, y, w, h)).render(scene)
+        noise = float(np.sqrt(np.mean((a - b) ** 2) / 2) / np.sqrt(np.mean(a**2))) / math.sqrt(2)
+        ref = 0.5 * (a + b)
+        for name in presets:
+            err = rel_rmse(images[name][y : y + h, x : x + w], ref)
+            print(f"{wname:>8} {name:>9} {err:>10.4f} {noise:>13.4f} {ms:>9.1f}")
 
 
 if __name__ == "__main__":
