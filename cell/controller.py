@@ -93,6 +93,7 @@ class CellController:
         self._heartbeat = False
         self._heartbeat_at = 0.0
         self._plc_beat: tuple[int, float] | None = None
+        self._read_asked_s = 0.0  # when the last good PLC reading was asked for
         self._stop = asyncio.Event()
 
     # -------------------------------------------------------------- operator interface
@@ -152,11 +153,15 @@ class CellController:
 
     # -------------------------------------------------------------- PLC link
     async def _read_plc(self) -> PlcInputs | None:
+        # When the read was asked for: its answer is at least that fresh, however long a busy
+        # host keeps this loop from taking it (the heartbeat watch judges on it, issue 19 s2).
+        asked_s = self._clock.now_s()
         try:
             inputs = await self._plc.read_inputs()
         except DeviceError as exc:
             self._plc_lost(str(exc))
             return None
+        self._read_asked_s = asked_s
         self.status.set_link("plc", True)
         return inputs
 
@@ -183,7 +188,10 @@ class CellController:
         self._abort(f"PLC link lost: {why}")
 
     def _watch_plc_heartbeat(self, inputs: PlcInputs) -> None:
-        now = self._clock.now_s()
+        # Judged on when each reading was asked for, not when this scan got to it: a scan that
+        # took long (a starved loop) is late, and says nothing of the PLC (found by the fault
+        # matrix's load test: a false PLC_HEARTBEAT_LOST beside two CPU hogs).
+        now = self._read_asked_s
         if self._plc_beat is None or inputs.heartbeat != self._plc_beat[0]:
             self._plc_beat = (inputs.heartbeat, now)
         elif now - self._plc_beat[1] > self._settings.plc_heartbeat_timeout_s:
