@@ -23,6 +23,9 @@ _SOURCES = (
     "gl/context.py",
     "gl/params.py",
     "gl/split.py",
+    "mesh_screen_gl.py",  # a pattern screen seen in reflection: its GL feed and its physics
+    "../screen_reflection.py",
+    "../screen_blur.py",
 )
 
 
