@@ -109,13 +109,26 @@ class UrRobot(DeviceBase):
         poll_s: float = 0.008,
         name: str = "robot",
     ) -> None:
+        for what, value in (
+            ("frequency_hz", frequency_hz),
+            ("timeout_s", timeout_s),
+            ("move_timeout_s", move_timeout_s),
+            ("connect_timeout_s", connect_timeout_s),
+            ("stale_s", stale_s),
+            ("poll_s", poll_s),
+        ):
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (ok and math.isfinite(value) and value > 0):
+                raise ValueError(
+                    f"robot {name} at {host}: {what} must be a number > 0, got {value!r}"
+                )
         self.host = host
-        self.frequency_hz = frequency_hz
-        self.timeout_s = timeout_s
-        self.move_timeout_s = move_timeout_s
-        self.connect_timeout_s = connect_timeout_s
-        self.stale_s = stale_s
-        self.poll_s = poll_s
+        self.frequency_hz = float(frequency_hz)
+        self.timeout_s = float(timeout_s)
+        self.move_timeout_s = float(move_timeout_s)
+        self.connect_timeout_s = float(connect_timeout_s)
+        self.stale_s = float(stale_s)
+        self.poll_s = float(poll_s)
         self.name = name
         self.fresh_links = 0  # workers started after the first: recoveries, for tests and logs
         self.last_drop: str | None = None  # why the last worker was killed

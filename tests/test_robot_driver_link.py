@@ -92,3 +92,17 @@ def test_the_arrival_check_measures_orientation_as_an_angle() -> None:
     assert w._rotation_between([math.pi, 0.0, 0.0], [-math.pi, 0.0, 0.0]) < 1e-6  # same turn
     assert w._rotation_between([0.1, 0.2, 0.3], [0.1, 0.2, 0.3]) < 1e-6
     assert w._rotation_between([0.0, 0.0, 0.0], [0.0, 1e-9, 0.0]) < 1e-6
+
+
+def test_the_composition_passes_the_deadlines_and_refuses_bad_ones() -> None:
+    from cell.compose import devices
+    from cell.config import ConfigError, DeviceConfig
+
+    dev = DeviceConfig("robot", "ur_rtde", {"host": NOBODY, "timeout_s": 3, "stale_s": 1.5})
+    robot = devices.robot(dev, None)
+    assert isinstance(robot, UrRobot)
+    assert (robot.host, robot.timeout_s, robot.stale_s) == (NOBODY, 3.0, 1.5)
+    assert robot.move_timeout_s == 120.0 and robot.connect_timeout_s == 20.0  # defaults
+    for bad in (0.0, -1.0, float("nan"), float("inf"), "soon"):
+        with pytest.raises(ConfigError, match=r"devices\.robot: .*stale_s"):
+            devices.robot(DeviceConfig("robot", "ur_rtde", {"host": NOBODY, "stale_s": bad}), None)

@@ -72,7 +72,17 @@ def robot(dev: DeviceConfig, twin: TwinProcess | None, clock: Any = None) -> Rob
     from drivers.ur_robot import UrRobot
 
     host = str(twin.info["host"]) if twin is not None else robot_host(dev)
-    return UrRobot(host, timeout_s=float(dev.options.get("timeout_s", 10.0)))
+    o = dev.options  # the driver's deadlines (drivers/ur_robot.py checks them), its defaults
+    try:
+        return UrRobot(
+            host,
+            timeout_s=o.get("timeout_s", 10.0),
+            move_timeout_s=o.get("move_timeout_s", 120.0),
+            connect_timeout_s=o.get("connect_timeout_s", 20.0),
+            stale_s=o.get("stale_s", 2.0),
+        )
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"devices.robot: {exc}") from exc
 
 
 def opencv_camera(dev: DeviceConfig, twin: TwinProcess | None) -> Camera:
