@@ -35,7 +35,7 @@ ROBOT_HOST = "127.0.0.81"  # ur-rtde's ports are fixed: the matrix's robot twin 
 # Tighter than sim-cell's shift settings so that a fault shows within seconds (the PLC twin's own
 # result timeout diverts a part the cell never answered; the cycle timeout bounds a hung device).
 SETTINGS: dict[str, Any] = {"cycle_timeout_s": 60.0, "result_ack_timeout_s": 5.0}
-PLC_RESULT_TIMEOUT_S = 20.0
+PLC_RESULT_TIMEOUT_S = 60.0  # above a cycle on a loaded 2-core host (8..14 s at load 13)
 
 
 class RigError(RuntimeError):
@@ -73,19 +73,30 @@ def recipe_id(config_path: Path) -> int:
     return int(yaml.safe_load(Path(cfg.recipes[0]).read_text())["id"])
 
 
-async def teach_once(config_path: Path, parts: int = 2) -> None:
-    """Teach the golden set unless a matching one is already in the data folder."""
-    from cell.compose.teach import matching_golden, teach
+async def teach_once(config_path: Path, parts: int = 2, tries: int = 2) -> None:
+    """Teach the golden set unless a matching one is already in the data folder. A failed teach
+    is tried again on a fresh cell (on a loaded host a teach part can fail: see
+    docs/reliability.md, timing under load)."""
+    from cell.compose.teach import TeachError, matching_golden, teach
 
     cfg = config_mod.load(str(config_path))
-    cell = await build_cell(cfg)
-    try:
-        recipe = cell.book.get(cell.book.ids()[0])
-        assert recipe is not None
-        if matching_golden(cell, recipe) is None:
-            await teach(cell, recipe, parts, progress=False)
-    finally:
-        await cell.close()
+    for attempt in range(tries):
+        cell = await build_cell(cfg)
+        try:
+            recipe = cell.book.get(cell.book.ids()[0])
+            assert recipe is not None
+            if matching_golden(cell, recipe) is not None:
+                return
+            try:  # cell.compose.teach waits without a bound where a teach part is lost
+                await asyncio.wait_for(teach(cell, recipe, parts, progress=False), 900)
+                return
+            except TimeoutError:
+                raise RigError("the teach did not end within 900 s (a teach part lost?)") from None
+            except TeachError as exc:
+                if attempt + 1 == tries:
+                    raise RigError(f"teach failed {tries} times: {exc}") from exc
+        finally:
+            await cell.close()
 
 
 @dataclass(frozen=True)

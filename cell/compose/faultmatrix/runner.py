@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from cell.packml import State
+from cell.protocols.jsonlines import request
 
 from .phases import PhaseTrigger
 from .rig import MatrixCell, RigError, committed_rows
@@ -26,7 +27,7 @@ from .scenarios import Fault
 
 log = logging.getLogger(__name__)
 
-SETTLE_S = 40.0  # the part's fate: the PLC twin's own result timeout is 20 s
+SETTLE_S = 70.0  # the part's fate: the PLC twin's own result timeout is 60 s
 HOLD_CHECK_S = 1.5  # after the cause is gone, the cell must still wait for the operator
 
 
@@ -45,6 +46,7 @@ class RowResult:
     self_recovered: bool = False  # left Aborted without an operator's reset
     recovery_s: float | None = None  # operator reset -> Execute
     next_ok: bool = False  # a good part after the recovery judged OK and binned ok
+    cell_stalled: bool = False  # the PLC twin saw the cell's heartbeat coil stop (a stalled scan)
     expected: bool = False
     problems: list[str] = field(default_factory=list)
     elapsed_s: float = 0.0
@@ -52,7 +54,8 @@ class RowResult:
     def outcome(self) -> str:
         state = "aborted" if self.aborted else "ran on"
         alarms = ",".join(self.alarms) or "no alarm"
-        return f"{self.verdict} / {self.bin}; {state}; {alarms}"
+        stall = "; PLC saw the cell's heartbeat stop" if self.cell_stalled else ""
+        return f"{self.verdict} / {self.bin}; {state}; {alarms}{stall}"
 
 
 def _part_rows(db_path: Path, serial: int) -> list[tuple[float, float | None, str | None]]:
@@ -74,6 +77,13 @@ async def _bin_of(m: MatrixCell, serial: int) -> str | None:
     except (OSError, RuntimeError, ValueError):
         return None
     return None if entry is None else entry.get("bin")
+
+
+async def _plc_events(m: MatrixCell) -> list[dict[str, Any]]:
+    try:
+        return list((await request(m.control("plc"), "log"))["events"])
+    except (OSError, RuntimeError, ValueError):
+        return []
 
 
 async def _binned(m: MatrixCell, serial: int, timeout_s: float) -> None:
@@ -109,6 +119,7 @@ async def run_row(
         seen_states.add(snap.state)
 
     unsubscribe = m.c.status.subscribe(watch)
+    events_before = await _plc_events(m)
     trigger = PhaseTrigger(m.c, phase, lambda: fault.inject(m, scratch), captures)
     try:
         await m.wait(lambda: m.phase in ("idle", "wait_part"), 30, "the cell waiting for a part")
@@ -161,6 +172,10 @@ async def run_row(
     finally:
         trigger.remove()
         unsubscribe()
+    if fault.key != "plc-kill":  # a restarted PLC twin's events start anew
+        since = max((float(e.get("t_s", 0.0)) for e in events_before), default=-1.0)
+        new = [e for e in await _plc_events(m) if float(e.get("t_s", 0.0)) > since]
+        r.cell_stalled = any(e.get("event") == "cell_heartbeat_lost" for e in new)
     after = committed_rows(m.db_path)
     r.lost = sum(1 for k, row in before.items() if after.get(k) != row)
     r.alarms = sorted(seen_alarms)
