@@ -200,6 +200,10 @@ class UrRobot(DeviceBase):
                 self._dying.append(link)
                 kind = DeviceTimeout if isinstance(exc, WorkerLate) else DeviceDisconnected
                 raise kind(self.name, f"cannot connect to {self.host}: {exc}") from exc
+            except asyncio.CancelledError:  # the caller gave up (e.g. its own wait_for)
+                link.kill("cancelled while connecting")
+                self._dying.append(link)
+                raise
             if self.last_drop is not None:
                 self.fresh_links += 1
             self._link = link

@@ -7,10 +7,12 @@ from __future__ import annotations
 import asyncio
 import os
 import signal
+from collections.abc import AsyncIterator
 
 import pytest
+import pytest_asyncio
 
-from cell.hal import DeviceDisconnected
+from cell.hal import DeviceDisconnected, DeviceTimeout
 from drivers import ur_rtde_worker as w
 from drivers.ur_robot import UrRobot
 from drivers.ur_rtde_link import WorkerFailed, WorkerGone, WorkerLate, WorkerLink
@@ -106,3 +108,45 @@ def test_the_composition_passes_the_deadlines_and_refuses_bad_ones() -> None:
     for bad in (0.0, -1.0, float("nan"), float("inf"), "soon"):
         with pytest.raises(ConfigError, match=r"devices\.robot: .*stale_s"):
             devices.robot(DeviceConfig("robot", "ur_rtde", {"host": NOBODY, "stale_s": bad}), None)
+
+
+SILENT = "127.0.0.48"  # a controller that accepts connections and never answers
+
+
+@pytest_asyncio.fixture
+async def silent_controller() -> AsyncIterator[str]:
+    held: list[asyncio.StreamWriter] = []
+
+    async def hold(_: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        held.append(writer)
+
+    servers = [await asyncio.start_server(hold, SILENT, port) for port in (29999, 30003, 30004)]
+    yield SILENT
+    for writer in held:
+        writer.close()
+    for server in servers:
+        server.close()
+        await server.wait_closed()
+
+
+async def test_connecting_to_a_silent_controller_has_a_deadline(silent_controller: str) -> None:
+    robot = UrRobot(silent_controller, connect_timeout_s=1.0)
+    with pytest.raises(DeviceTimeout, match=r"cannot connect .* no answer from the RTDE worker"):
+        await robot.connect()
+    dying = list(robot._dying)
+    await robot.close()
+    assert len(dying) == 1 and dying[0].process is not None
+    assert dying[0].process.poll() == -signal.SIGKILL  # killed, not left connecting
+
+
+async def test_a_caller_giving_up_while_fresh_interfaces_are_made_leaves_no_worker(
+    silent_controller: str,
+) -> None:
+    robot = UrRobot(silent_controller, connect_timeout_s=30.0)
+    robot._wanted = True  # as after a connect() whose link has since been dropped
+    with pytest.raises(TimeoutError):
+        await asyncio.wait_for(robot.safety(), 0.5)  # the controller's own wait_for, say
+    dying = list(robot._dying)
+    assert len(dying) == 1 and dying[0].gone == "cancelled while connecting"
+    await robot.close()
+    assert dying[0].process is not None and dying[0].process.poll() == -signal.SIGKILL
