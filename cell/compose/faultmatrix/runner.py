@@ -163,8 +163,13 @@ async def run_row(
         if serial is not None:
             rows = _part_rows(m.db_path, serial)
             r.verdict = next((v for _s, _f, v in rows if v), "-")
+            if r.verdict == "-":  # not in the store (it could not be written): the cell's word
+                told = [x.verdict.value for x in m.c.status.history if x.serial == serial]
+                r.verdict = f"{told[0]} (not stored)" if told else "-"
             r.bin = await _bin_of(m, serial) or "-"
-            r.false_ok = any(v == "OK" for _s, _f, v in rows) or r.bin == "ok"
+            r.false_ok = (
+                any(v == "OK" for _s, _f, v in rows) or r.bin == "ok" or r.verdict.startswith("OK")
+            )
             if r.bin == "-" and fault.key == "plc-kill":
                 r.bin = "(PLC restarted)"
     except RigError as exc:

@@ -27,7 +27,12 @@ def table(results: list[RowResult], meta: dict[str, Any]) -> str:
     lines = [
         f"Run {meta.get('finished', '?')}: {len(results)} runs in {meta.get('wall_s', '?')} s on"
         f" {meta.get('cpus', '?')} CPUs, load average (1/5/15 min) at the end"
-        f" {meta.get('load_1_5_15', '?')}.",
+        f" {meta.get('load_1_5_15', '?')}"
+        + (
+            f"; **cut short: {len(results)} of the {meta['planned']} planned runs**."
+            if meta.get("planned", len(results)) > len(results)
+            else "."
+        ),
         "",
         "| fault | phase | runs | outcome (verdict / bin; state; alarms) | false OK "
         "| lost records | recovery (reset to Execute) | next part OK | as expected |",
