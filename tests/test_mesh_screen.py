@@ -173,3 +173,32 @@ async def test_the_camera_twin_renders_a_tool_mounted_screen():
         assert np.asarray(frame.image).mean() > 5  # the plate mirrors the white screen
     finally:
         await twin.close()
+
+
+def test_msaa_antialiases_the_screen_pass_edges_only():
+    """screen_msaa=4 samples coverage 4 times a pixel: where one face covers a pixel and its
+    neighbours the image is the same; along the silhouette it comes closer to a finely
+    supersampled one."""
+    from sim.camera.quality import Quality
+
+    plate = scene_of(plate_part(), view_deg=10.0)
+    with MeshRenderer("draft", screen_msaa=4) as r:
+        ms = r.render(plate)
+    with MeshRenderer("draft") as r:
+        plain = r.render(plate)
+        ids = r.face_ids(plate)
+    one_face = ids >= 0
+    for axis in (0, 1):
+        for shift in (1, -1):
+            one_face &= np.roll(ids, shift, axis) == ids
+    assert one_face.sum() > 0.5 * SIZE * SIZE
+    np.testing.assert_allclose(ms[one_face], plain[one_face], rtol=1e-4, atol=1e-6)
+    # along the plate's silhouette (a few large faces) the coverage is sampled better (the rest
+    # of the error is the pattern varying inside pixels, which MSAA does not sample); where
+    # faces are smaller than pixels (a fine sphere) MSAA's coverage-weighted shading at face
+    # centroids is worse than the pixel centre (measured 3.5 % against 1.0 %): for large faces
+    with MeshRenderer(Quality("8x8", 8, True, 16)) as r:
+        fine = r.render(plate)
+    assert rel_rmse(ms, fine) < 0.9 * rel_rmse(plain, fine)  # measured 3.5 % against 4.2 %
+    with pytest.raises(ValueError, match="screen_msaa"):
+        MeshRenderer(screen_msaa=8)

@@ -44,7 +44,7 @@ from sim.camera.mesh_gl_data import (
     shadow_intrinsics,
 )
 from sim.camera.mesh_scene import Intrinsics, MeshPart, MeshScene, defect_table
-from sim.camera.mesh_screen_gl import ScreenUploads, UniformArray
+from sim.camera.mesh_screen_gl import MultisampleTarget, ScreenUploads, UniformArray
 from sim.camera.quality import Quality, resolve
 
 MAX_TILE_PX = 2048
@@ -69,7 +69,20 @@ class MeshRenderer:
     context (or the first render does), :meth:`close` frees it.
     """
 
-    def __init__(self, quality: str | Quality = "standard", shadow_map_px: int = SHADOW_MAP_PX):
+    def __init__(
+        self,
+        quality: str | Quality = "standard",
+        shadow_map_px: int = SHADOW_MAP_PX,
+        screen_msaa: int = 0,
+    ):
+        """``screen_msaa``: 0, or 2/4 coverage samples per sub-sample for a screen-lit scene
+        (silhouettes and creases antialiased at about the cost of one shading per pixel; for
+        parts whose faces are larger than a pixel: where faces are pixel-sized the coverage-
+        weighted shading at face centroids is worse than the pixel centre)."""
+        if screen_msaa not in (0, 2, 4):
+            raise ValueError(f"screen_msaa: 0, 2 or 4 (llvmpipe's limit), got {screen_msaa}")
+        self.screen_msaa = screen_msaa
+        self._ms: MultisampleTarget | None = None
         self.quality = resolve(quality)
         self.shadow_map_px = shadow_map_px
         self._platform: Any = None
@@ -120,6 +133,8 @@ class MeshRenderer:
         gl = self._gl
         with contextlib.suppress(Exception):  # a context someone else's eglTerminate killed
             self._platform.make_current()
+            if self._ms is not None:
+                self._ms.delete(gl)
             for t in self._targets.values():
                 gl.glDeleteFramebuffers(1, [t.fbo])
                 gl.glDeleteTextures([t.colour])
@@ -135,6 +150,7 @@ class MeshRenderer:
         """Drop every handle without GL calls (the context is gone)."""
         self._platform = None
         self._targets = {}
+        self._ms = None
         self._textures = {}
         self._mesh_key = self._image_key = self._shadow_key = None
         self._screen.forget()
@@ -277,13 +293,26 @@ class MeshRenderer:
                     loc, *f.tolist()
                 )
 
-    def _draw(self, prog: Any, target: _Target, uniforms: dict[str, Any]) -> np.ndarray:
+    def _multisample(self, target: _Target) -> MultisampleTarget:
+        gl = self._gl
+        ms = self._ms
+        if ms is None or ms.size != target.size or ms.samples != self.screen_msaa:
+            if ms is not None:
+                ms.delete(gl)
+            ms = self._ms = MultisampleTarget.make(gl, *target.size, self.screen_msaa)
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, ms.fbo)
+        return ms
+
+    def _draw(
+        self, prog: Any, target: _Target, uniforms: dict[str, Any], msaa: bool = False
+    ) -> np.ndarray:
         gl = self._gl
         w, h = target.size
+        ms = self._multisample(target) if msaa else None
         gl.glViewport(0, 0, w, h)
         gl.glDisable(gl.GL_BLEND)
         gl.glDisable(gl.GL_CULL_FACE)
-        gl.glDisable(gl.GL_MULTISAMPLE)
+        (gl.glEnable if msaa else gl.glDisable)(gl.GL_MULTISAMPLE)
         gl.glEnable(gl.GL_DEPTH_TEST)
         gl.glDepthFunc(gl.GL_LESS)
         gl.glClearColor(0.0, 0.0, 0.0, 0.0)
@@ -295,6 +324,8 @@ class MeshRenderer:
         gl.glBindVertexArray(self._vao)
         gl.glDrawArrays(gl.GL_TRIANGLES, 0, self._nverts)
         gl.glBindVertexArray(0)
+        if ms is not None:
+            ms.resolve_into(gl, target.fbo)
         out = np.empty((h, w, 4), dtype=np.float32)
         gl.glPixelStorei(gl.GL_PACK_ALIGNMENT, 4)
         gl.glReadPixels(0, 0, w, h, gl.GL_RGBA, gl.GL_FLOAT, out)
@@ -418,7 +449,8 @@ class MeshRenderer:
                 target = self._target("camera", tw * n, th * n, gl.GL_RGBA32F)
                 uniforms["u_clip"] = clip_matrix(sub, scene.camera_pose, near, far)
                 uniforms["u_cam_k"] = (sub.focal_px, sub.cx_px, sub.cy_px, 0.5)
-                img = self._draw(prog, target, uniforms)[..., :3]
+                msaa = scene.screen is not None and self.screen_msaa > 0
+                img = self._draw(prog, target, uniforms, msaa)[..., :3]
                 tile = img.reshape(th, n, tw, n, 3).mean(axis=(1, 3), dtype=np.float64)
                 out[y0 : y0 + th, x0 : x0 + tw] = tile
         return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)

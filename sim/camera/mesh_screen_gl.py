@@ -35,6 +35,55 @@ def screen_corners(screen: sr.ScreenSource, grid: int) -> np.ndarray:
     return c.reshape(-1, 3)
 
 
+@dataclass
+class MultisampleTarget:
+    """A multisampled framebuffer the screen pass draws into before it is resolved (averaged)
+    into the renderer's single-sample target: coverage at silhouettes and creases is sampled
+    ``samples`` times a fragment while the shader runs once per pixel and face (llvmpipe: at
+    most 4)."""
+
+    fbo: Any
+    colour: Any
+    depth: Any
+    size: tuple[int, int]
+    samples: int
+
+    @staticmethod
+    def make(gl: Any, width: int, height: int, samples: int) -> MultisampleTarget:
+        colour, depth = gl.glGenRenderbuffers(2)
+        gl.glBindRenderbuffer(gl.GL_RENDERBUFFER, colour)
+        gl.glRenderbufferStorageMultisample(
+            gl.GL_RENDERBUFFER, samples, gl.GL_RGBA32F, width, height
+        )
+        gl.glBindRenderbuffer(gl.GL_RENDERBUFFER, depth)
+        gl.glRenderbufferStorageMultisample(
+            gl.GL_RENDERBUFFER, samples, gl.GL_DEPTH_COMPONENT32F, width, height
+        )
+        fbo = gl.glGenFramebuffers(1)
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, fbo)
+        gl.glFramebufferRenderbuffer(
+            gl.GL_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0, gl.GL_RENDERBUFFER, colour
+        )
+        gl.glFramebufferRenderbuffer(
+            gl.GL_FRAMEBUFFER, gl.GL_DEPTH_ATTACHMENT, gl.GL_RENDERBUFFER, depth
+        )
+        status = gl.glCheckFramebufferStatus(gl.GL_FRAMEBUFFER)
+        if status != gl.GL_FRAMEBUFFER_COMPLETE:
+            raise RuntimeError(f"multisampled framebuffer incomplete (status 0x{int(status):x})")
+        return MultisampleTarget(fbo, colour, depth, (width, height), samples)
+
+    def delete(self, gl: Any) -> None:
+        gl.glDeleteFramebuffers(1, [self.fbo])
+        gl.glDeleteRenderbuffers(2, [self.colour, self.depth])
+
+    def resolve_into(self, gl: Any, fbo: Any) -> None:
+        w, h = self.size
+        gl.glBindFramebuffer(gl.GL_READ_FRAMEBUFFER, self.fbo)
+        gl.glBindFramebuffer(gl.GL_DRAW_FRAMEBUFFER, fbo)
+        gl.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, gl.GL_COLOR_BUFFER_BIT, gl.GL_NEAREST)
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, fbo)
+
+
 class ScreenUploads:
     """The screen's GL state for one renderer: which stack is on the texture unit, and the
     stacks of the last few images (building one costs ~0.3-0.9 s, uploading one ~20 ms)."""

@@ -12,7 +12,9 @@ seen from the part). For each size: the GL renderer's time per preset (median of
 after a warm-up render, which builds the screen's blur stack and compiles the program), and
 where the size is in ``--compare``, the relative RMSE against Mitsuba at ``--spp`` (over the
 whole image) and Mitsuba's own noise (two seeds: RMSE(a - b) / sqrt 2, relative), and the
-numpy fast method's and the reference integral's error (small sizes). Prints ``uptime`` first:
+numpy fast method's and the reference integral's error (small sizes); ``--crops N`` compares
+N-pixel windows of the largest size with Mitsuba rendering the same windows (kept under
+.cache/screen_bench); ``--msaa 4`` antialiases the screen pass's edges. Prints the load first:
 the machine is shared, so say the load beside a time.
 """
 
@@ -89,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--presets", default="draft,standard")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--numpy", default="", help="sizes also rendered by the numpy methods")
+    ap.add_argument("--msaa", type=int, default=0, help="the GL screen pass's MSAA (0, 2, 4)")
     ap.add_argument(
         "--crops",
         type=int,
@@ -121,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
             mts = 0.5 * (mts + other)  # the mean of both seeds is the reference
         for name in args.presets.split(","):
             q = PRESETS[name]
-            with MeshRenderer(q) as r:
+            with MeshRenderer(q, screen_msaa=args.msaa) as r:
                 t = _time(lambda r=r, s=scene: r.render(s), args.repeats)
                 img = r.render(scene)
             err = rel_rmse(img, mts) if mts is not None else float("nan")
@@ -136,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{ms:>9.1f} {fast:>10.4f} {ref:>9.4f}"
             )
     if args.crops:
-        crop_table(max(sizes), args.crops, args.spp, args.presets.split(","))
+        crop_table(max(sizes), args.crops, args.spp, args.presets.split(","), args.msaa)
     return 0
 
 
@@ -151,28 +154,42 @@ def crop_windows(size: int, side: int) -> list[tuple[str, tuple[int, int, int, i
     return out
 
 
-def crop_table(size: int, side: int, spp: int, presets: list[str]) -> None:
+def _mitsuba_window(scene: MeshScene, window: tuple[int, int, int, int], spp: int, seed: int):
+    """Mitsuba's render of a window, kept under .cache/screen_bench (minutes each on 2 cores)."""
+    from sim.camera.mesh_mitsuba import MeshScreenMitsuba
+
+    cache = Path(__file__).resolve().parents[2] / ".cache" / "screen_bench"
+    key = f"{scene.scene_hash()}-{'_'.join(map(str, window))}-{spp}-{seed}.npy"
+    path = cache / key
+    if path.exists():
+        return np.load(path), float("nan")
+    t0 = time.perf_counter()
+    img = MeshScreenMitsuba(spp, seed=seed, crop=window).render(scene)
+    cache.mkdir(parents=True, exist_ok=True)
+    np.save(path, img)
+    return img, time.perf_counter() - t0
+
+
+def crop_table(size: int, side: int, spp: int, presets: list[str], msaa: int = 0) -> None:
     """Windows of the full-size image against Mitsuba rendering the same windows (its film's
     crop) at the full image's pixel scale: the error at the resolution a shift runs at."""
-    from sim.camera.mesh_mitsuba import MeshScreenMitsuba
     from sim.camera.mesh_renderer import MeshRenderer
 
     scene = bench_scene(size)
     images = {}
     for name in presets:
-        with MeshRenderer(PRESETS[name]) as r:
+        with MeshRenderer(PRESETS[name], screen_msaa=msaa) as r:
             images[name] = r.render(scene)
-    print(f"{'window':>8} {'preset':>9} {'vs_mitsuba':>10} {'mitsuba_noise':>13} {'mitsuba_s':>9}")
+    print(f"{'window':>8} {'preset':>14} {'vs_mitsuba':>10} {'mitsuba_noise':>13} {'mitsuba_s':>9}")
     for wname, (x, y, w, h) in crop_windows(size, side):
-        t0 = time.perf_counter()
-        a = MeshScreenMitsuba(spp, seed=0, crop=(x, y, w, h)).render(scene)
-        ms = time.perf_counter() - t0
-        b = MeshScreenMitsuba(spp, seed=1, crop=(x, y, w, h)).render(scene)
+        a, ms = _mitsuba_window(scene, (x, y, w, h), spp, 0)
+        b, _ = _mitsuba_window(scene, (x, y, w, h), spp, 1)
         noise = float(np.sqrt(np.mean((a - b) ** 2) / 2) / np.sqrt(np.mean(a**2))) / math.sqrt(2)
         ref = 0.5 * (a + b)
         for name in presets:
             err = rel_rmse(images[name][y : y + h, x : x + w], ref)
-            print(f"{wname:>8} {name:>9} {err:>10.4f} {noise:>13.4f} {ms:>9.1f}")
+            label = f"{name}+msaa{msaa}" if msaa else name
+            print(f"{wname:>8} {label:>14} {err:>10.4f} {noise:>13.4f} {ms:>9.1f}")
 
 
 if __name__ == "__main__":

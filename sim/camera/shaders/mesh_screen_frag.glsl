@@ -16,10 +16,10 @@
 #include "brdf.glsl"
 #include "mesh_defects.glsl"
 
-in vec3 v_pos;
-in vec3 v_normal;
+centroid in vec3 v_pos;
+centroid in vec3 v_normal;
 flat in vec3 v_fnormal;
-in vec3 v_phi[SCR_GRID * SCR_GRID];  // the cells' vector irradiance (mesh_screen_vert.glsl)
+centroid in vec3 v_phi[SCR_GRID * SCR_GRID];  // the cells' vector irradiance (mesh_screen_vert.glsl)
 
 uniform vec3 u_cam_pos;
 uniform vec4 u_mat;          // n, k, m, s

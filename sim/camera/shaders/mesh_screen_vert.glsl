@@ -13,10 +13,10 @@ uniform vec3 u_scr_pos;
 uniform vec3 u_scr_z;
 uniform vec3 u_scr_corners[(SCR_GRID + 1) * (SCR_GRID + 1)];  // row 0 at the top, part frame
 
-out vec3 v_pos;
-out vec3 v_normal;
+centroid out vec3 v_pos;  // centroid: inside the face where MSAA covers it partly
+centroid out vec3 v_normal;
 flat out vec3 v_fnormal;
-out vec3 v_phi[SCR_GRID * SCR_GRID];
+centroid out vec3 v_phi[SCR_GRID * SCR_GRID];
 
 vec3 edge_vector(vec3 a, vec3 b)
 {
