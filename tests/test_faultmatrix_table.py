@@ -66,5 +66,7 @@ def test_tables_replace_only_their_section(tmp_path: Path) -> None:
     kills |= {"in_flight": 4, "in_flight_ok": 0, "in_flight_not_recovered": 0}
     kills |= {"lost_or_changed": 0, "failed_starts": 0}
     write_section("controller-kills", kills_table(kills), doc)
-    assert "| 50 | 3 | 4 | 0 | 0 | 0 | 0 |" in doc.read_text()
+    kills |= {"kills_in_flight": 4, "reteaches": 1}
+    write_section("controller-kills", kills_table(kills), doc)
+    assert "| 50 | 4 | 3 | 4 | 0 | 0 | 0 | 0 | 1 |" in doc.read_text()
     assert "## Fuzzing\nkept" in doc.read_text()

@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 from .rig import ROOT, StoreRow, committed_rows
 
@@ -33,6 +34,8 @@ class KillReport:
     kills: int = 0
     committed_before_each: list[int] = field(default_factory=list)
     in_flight: int = 0  # parts begun and unfinished at a kill
+    kills_in_flight: int = 0  # kills that caught a part in its cycle
+    reteaches: int = 0  # golden set found stale (the renderer's sources changed) and retaught
     in_flight_ok: int = 0  # of those, came back OK (must be 0)
     in_flight_not_recovered: int = 0  # still without a verdict after the restart (must be 0)
     lost_or_changed: int = 0  # committed records lost or changed (must be 0)
@@ -107,6 +110,7 @@ def kill_shift(
     seed: int = 1,
     max_delay_s: float = 14.0,
     say: Callable[[str], object] = print,
+    after_kill: Callable[[KillReport], object] | None = None,
 ) -> KillReport:
     """Run ``cell run`` on ``config`` and SIGKILL it ``kills`` times (see the module docstring).
     Each kill comes a random 0.5 .. ``max_delay_s`` s after the controller's first line (start-up,
@@ -117,7 +121,16 @@ def kill_shift(
     report = KillReport()
     known: dict[int, StoreRow] = committed_rows(db)
     pending: list[int] = []  # in flight at the last kill: judged after the restart
+    idle = 0  # kills in a row that saw the cell inspect nothing
     for _ in range(kills):
+        if idle >= 3:  # a cell that refuses its golden set as stale inspects nothing: reteach
+            import asyncio
+
+            from .rig import teach_once
+
+            asyncio.run(teach_once(config))
+            report.reteaches += 1
+            idle = 0
         proc = start(config, log)
         try:
             first = first_line(proc)
@@ -151,14 +164,19 @@ def kill_shift(
         after = committed_rows(db)
         changed = [k for k, row in known.items() if after.get(k) != row]
         report.lost_or_changed += len(changed)
+        progress = len(after) > len(known) or bool(in_flight(db))
         pending = in_flight(db)
         report.in_flight += len(pending)
+        report.kills_in_flight += bool(pending)
+        idle = 0 if progress else idle + 1
         report.committed_before_each.append(len(after))
         known = after
         say(
             f"kill {report.kills}: {len(after)} committed, {len(pending)} in flight,"
             f" {len(changed)} lost or changed"
         )
+        if after_kill is not None:
+            after_kill(report)
     if pending:  # one more start recovers the last kill's parts
         proc = start(config, log)
         try:
@@ -211,19 +229,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--write-doc", action="store_true", help="write docs/reliability.md's table")
     args = p.parse_args(argv)
     started = time.monotonic()
-    report = kill_shift(prepare(args.work), args.kills, args.seed)
-    doc = {
-        **asdict(report),
-        "wall_s": round(time.monotonic() - started, 1),
-        "load_1_5_15": [round(v, 2) for v in os.getloadavg()],
-        "finished": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-    }
-    if args.write_doc:
-        from .table import kills_table, write_section
 
-        write_section("controller-kills", kills_table(doc))
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(doc, indent=1))
+    def summary(report: KillReport) -> dict[str, Any]:
+        return {
+            **asdict(report),
+            "planned": args.kills,
+            "wall_s": round(time.monotonic() - started, 1),
+            "load_1_5_15": [round(v, 2) for v in os.getloadavg()],
+            "finished": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        }
+
+    def write(report: KillReport) -> None:  # after every kill: a run cut short says what it did
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary(report), indent=1))
+        if args.write_doc:
+            from .table import kills_table, write_section
+
+            write_section("controller-kills", kills_table(summary(report)))
+
+    report = kill_shift(prepare(args.work), args.kills, args.seed, after_kill=write)
+    write(report)
+    doc = summary(report)
     print(json.dumps({k: v for k, v in doc.items() if k != "committed_before_each"}))
     return 0 if report.clean else 1
 

@@ -35,6 +35,7 @@ async def run_matrix(
         for fault, phase in rows:
             for _ in range(runs):
                 if cell is None:
+                    await teach_once(config)  # again if the renderer changed (stale golden set)
                     cell = MatrixCell(config)
                     await cell.__aenter__()
                     truth = await defective_part(cell, work)

@@ -62,18 +62,26 @@ def write_doc(results: list[RowResult], meta: dict[str, Any], doc: Path = DOC) -
 
 
 def kills_table(report: dict[str, Any]) -> str:
+    planned = int(report.get("planned", report["kills"]))
+    cut = (
+        f"; **cut short: {report['kills']} of {planned} kills**"
+        if planned > report["kills"]
+        else ""
+    )
     return "\n".join(
         [
             f"Run {report.get('finished', '?')}: {report['kills']} kills in {report['wall_s']} s,"
-            f" load average (1/5/15 min) at the end {report['load_1_5_15']}.",
+            f" load average (1/5/15 min) at the end {report['load_1_5_15']}{cut}.",
             "",
-            "| kills | committed results at the end | parts in flight at a kill | of those OK after"
-            " the restart | not recovered | committed records lost or changed | failed starts |",
-            "|---|---|---|---|---|---|---|",
-            f"| {report['kills']} | {(report['committed_before_each'] or [0])[-1]}"
+            "| kills | of those with a part in flight | committed results at the end"
+            " | parts in flight at a kill | of those OK after the restart | not recovered"
+            " | committed records lost or changed | failed starts | reteaches |",
+            "|---|---|---|---|---|---|---|---|---|",
+            f"| {report['kills']} | {report.get('kills_in_flight', '?')}"
+            f" | {(report['committed_before_each'] or [0])[-1]}"
             f" | {report['in_flight']} | {report['in_flight_ok']}"
             f" | {report['in_flight_not_recovered']} | {report['lost_or_changed']}"
-            f" | {report['failed_starts']} |",
+            f" | {report['failed_starts']} | {report.get('reteaches', 0)} |",
         ]
     )
 
