@@ -4,7 +4,7 @@ VENV  ?= .venv
 BIN   := $(VENV)/bin
 STAMP := $(VENV)/.bootstrapped
 
-.PHONY: setup demo demo-backbone test check lint format typecheck layering unit hil fuzz lock clean
+.PHONY: setup demo demo-backbone test check lint format typecheck layering unit hil fuzz fault-matrix lock clean
 
 # The main job: a short simulated shift of the cell in cell/data/sim-cell.yaml (every device
 # behind its real wire, teach included) on the emblem's demo recipe, ending with the report's
@@ -52,6 +52,15 @@ hil: setup
 FUZZ_ARGS ?=
 fuzz: setup
 	HYPOTHESIS_PROFILE=fuzz $(BIN)/pytest tests/fuzz -q $(FUZZ_ARGS)
+
+# The fault matrix (issue 19, docs/reliability.md): every fault x cycle phase injected through the
+# twins' fault ports while the full simulated cell inspects, then the controller SIGKILLed 50
+# times during its shift; both write their tables into docs/reliability.md. FAULT_MATRIX_ARGS adds
+# options (e.g. --rows plc-drop camera-stale@capture --runs 3).
+FAULT_MATRIX_ARGS ?=
+fault-matrix: setup
+	PYOPENGL_PLATFORM=$${PYOPENGL_PLATFORM:-egl} $(BIN)/python -m cell.compose.faultmatrix --write-doc $(FAULT_MATRIX_ARGS)
+	PYOPENGL_PLATFORM=$${PYOPENGL_PLATFORM:-egl} $(BIN)/python -m cell.compose.faultmatrix.kills --kills 50 --write-doc
 
 lock: setup
 	{ echo "# Exact versions installed by scripts/bootstrap.sh (pip freeze of a working .venv). Update with: make lock"; \
