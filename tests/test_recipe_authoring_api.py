@@ -227,8 +227,15 @@ async def test_edits_are_checked_saved_as_versions_with_a_diff(rig):
         assert r.status == 200 and "yaw_deg: 12.0" in exported and "version: 2" in exported
         status, body = await c.post("/api/authoring/recipes/emblem/import", {"yaml": exported})
         assert status == 200 and body["version"]["version"] == 3
+        # an import cannot point the mesh outside the recipe's folder
+        outside = exported.replace(
+            "mesh: parts/emblem.ply", "mesh: ../../../recipes/parts/emblem.ply"
+        )
+        status, body = await c.post("/api/authoring/recipes/emblem/import", {"yaml": outside})
+        assert status == 422 and body["check"]["problems"][0]["kind"] == "mesh"
     actions = [e["action"] for e in hmi.audit.read(100)]
     assert actions.count("recipe_save") == 2 and "recipe_import" in actions
+    assert [v.version for v in versions.versions(hmi.data_dir, "emblem")] == [1, 2, 3]
 
 
 async def test_activation_needs_idle_or_stopped_and_a_version_that_would_run(rig):

@@ -117,3 +117,22 @@ def test_serve_check_answers_line_for_line(tmp_path):
     assert answers[1]["problems"][0]["kind"] == "schema"
     assert answers[2]["ok"] is False and "KeyError" in answers[2]["error"]
     assert proc.returncode == 0
+
+
+def test_preview_renders_a_capture_of_the_golden_part(tmp_path, capsys):
+    """The camera twin's render of one capture: the sensor region's size, the capture's own
+    exposure and phase."""
+    import cv2
+
+    recipe = edited(
+        tmp_path,
+        "- yaw_deg: 10.0\n  pitch_deg: 0.0\n  standoff_mm: 300.0\n  roi: {x_px: 504, y_px: 352, width_px: 1448, height_px: 1320}\n  pattern_shift",
+        "- yaw_deg: 10.0\n  pitch_deg: 0.0\n  standoff_mm: 300.0\n  exposure_us: 20000\n  roi: {x_px: 504, y_px: 352, width_px: 1448, height_px: 1320}\n  pattern_shift",
+    )
+    out = tmp_path / "p.png"
+    assert main(["recipe", "preview", str(recipe), "--capture", "1", "--out", str(out)]) == 0
+    said = json.loads(capsys.readouterr().out)
+    assert said["exposure_us"] == 20000 and said["pattern_shift"] == [0.5, 0.5]
+    image = cv2.imread(str(out))
+    assert image.shape == (1320, 1448, 3) and image.max() > 50  # the lit part, not black
+    assert main(["recipe", "preview", str(recipe), "--capture", "4", "--out", str(out)]) == 2

@@ -141,6 +141,8 @@ def preview(args: argparse.Namespace) -> int:
     """The camera twin's render of the golden part at one capture: its pose, the pattern at its
     phase on the cell's projector, an ideal sensor at the recipe's exposure, cut to its sensor
     region (cell.compose.diag.nominal_render, as the shift diagnostics render)."""
+    from dataclasses import replace
+
     import cv2
     import numpy as np
 
@@ -164,6 +166,10 @@ def preview(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    cap = recipe.captures[args.capture]
+    exposure = cap.exposure_us or recipe.camera.exposure_us
+    # the nominal camera exposes at the recipe's default: give it this capture's exposure
+    recipe = replace(recipe, camera=replace(recipe.camera, exposure_us=exposure))
     world = World.build(recipe, [])
     camera = NominalCamera(recipe, world.golden)
     w, h = light.resolution_px
@@ -178,7 +184,6 @@ def preview(args: argparse.Namespace) -> int:
     out = image[..., ::-1] if image.ndim == 3 else image  # RGB to OpenCV's BGR
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(args.out), out)
-    cap = recipe.captures[args.capture]
     print(
         json.dumps(
             {
@@ -188,7 +193,7 @@ def preview(args: argparse.Namespace) -> int:
                 "roi": None
                 if cap.roi is None
                 else [cap.roi.x_px, cap.roi.y_px, cap.roi.width_px, cap.roi.height_px],
-                "exposure_us": cap.exposure_us or recipe.camera.exposure_us,
+                "exposure_us": exposure,
                 "pattern_shift": list(cap.pattern_shift),
             }
         )

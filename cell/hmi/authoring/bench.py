@@ -70,6 +70,7 @@ async def _run(args: argparse.Namespace, base: str, work: Path) -> dict[str, Any
         "--px-per-mm", "15", "--threshold", "0.8", "--coverage", f"{args.coverage:g}",
         "--step-deg", f"{args.step_deg:g}", "--limit-deg", f"{args.limit_deg:g}",
         "--time-limit-s", "120", "--study", str(study),
+        *(["--admissibility", args.admissibility] if args.admissibility else []),
     ]  # fmt: skip
     jar = aiohttp.CookieJar(unsafe=True)
     rows: list[dict[str, Any]] = []
@@ -85,15 +86,24 @@ async def _run(args: argparse.Namespace, base: str, work: Path) -> dict[str, Any
         for k in range(args.rounds):
             out = work / f"cli-{k}" / "emblem.yaml"
             cli[cli.index("--out") + 1] = str(out)
-            t = time.perf_counter()
-            done = await asyncio.create_subprocess_exec(*cli, cwd=ROOT, stdout=subprocess.DEVNULL)
-            await done.wait()
-            cli_s = time.perf_counter() - t
+
+            async def by_cli() -> float:
+                t = time.perf_counter()
+                done = await asyncio.create_subprocess_exec(
+                    *cli, cwd=ROOT, stdout=subprocess.DEVNULL
+                )
+                await done.wait()
+                return time.perf_counter() - t
+
+            # the order alternates between rounds: the second plan finds warmer caches
+            cli_s = await by_cli() if k % 2 == 0 else 0.0
             stop = asyncio.Event()
             lat = asyncio.create_task(_status_latency(other, base, stop))
             t = time.perf_counter()
             body = {"name": f"emblem{k}", "id": 13998, "mesh": {"part": "emblem.ply"}, **numbers}
             body |= {"material": "metal", "pattern": "interlaced-xy"}
+            if args.admissibility:
+                body["admissibility"] = args.admissibility
             async with http.post(
                 base + "/api/authoring/plan", json=body, headers={CSRF_HEADER: csrf}
             ) as resp:
@@ -107,9 +117,12 @@ async def _run(args: argparse.Namespace, base: str, work: Path) -> dict[str, Any
             page_s = time.perf_counter() - t
             stop.set()
             during = await lat
+            if k % 2 == 1:
+                cli_s = await by_cli()
             rows.append(
                 {
                     "round": k,
+                    "first": "cli" if k % 2 == 0 else "page",
                     "cli_s": cli_s,
                     "page_s": page_s,
                     "state": job["state"],
@@ -130,6 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--limit-deg", type=float, default=80.0)
     ap.add_argument("--coverage", type=float, default=0.999)
     ap.add_argument("--idle-s", type=float, default=5.0)
+    ap.add_argument("--admissibility", default=None, help="cell plan --admissibility, both ways")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="authoring-bench-"))
     data = yaml.safe_load((ROOT / "cell" / "data" / "backbone-cell.yaml").read_text())
@@ -163,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     for r in result["rows"]:
         print(
-            f"{r['round']:5d} | {r['cli_s']:13.2f} | {r['page_s']:8.2f} | {r['page_s'] / r['cli_s']:8.3f} | "
+            f"{r['round']:5d} | {r['first']:5} | {r['cli_s']:13.2f} | {r['page_s']:8.2f} | {r['page_s'] / r['cli_s']:8.3f} | "
             f"{r['captures']!s:8} | {r['status_p50_ms']:.1f} / {r['status_p95_ms']:.1f} / "
             f"{r['status_max_ms']:.1f} ({r['status_n']})"
         )

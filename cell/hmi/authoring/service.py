@@ -332,6 +332,13 @@ class Authoring:
                 "golden": "skipped",
             }
         folder = versions.folder(self.data_dir, name)
+        mesh = str((recipe.get("part") or {}).get("mesh", ""))
+        if not mesh.startswith("builtin:") and not _in_parts(folder, mesh):
+            why = (
+                f"part.mesh: {mesh!r}: an authored recipe names its mesh parts/FILE, a file in its "
+                "own folder (upload the mesh or pick a part when planning)"
+            )
+            return {"ok": False, "problems": [{"kind": "mesh", "text": why}], "captures": []}
         req = {"text": text, "source": f"v{n}.yaml", "folder": str(folder)}
         return await self.checker.check({**req, "golden": golden, "coverage": True})
 
@@ -411,6 +418,16 @@ def _number(body: dict[str, Any], key: str, default: float, lo: float, hi: float
     if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
         raise AuthoringError(f"{key}: a number from {lo:g} to {hi:g}, got {v!r}")
     return float(v)
+
+
+def _in_parts(folder: Path, mesh: str) -> bool:
+    """Whether ``mesh`` is ``parts/FILE`` with FILE one name, there in the recipe's folder."""
+    head, _, file = mesh.partition("/")
+    try:
+        versions.check_part_file(file)
+    except versions.VersionError:
+        return False
+    return head == "parts" and (folder / "parts" / file).is_file()
 
 
 def _rows(path: Path) -> list[dict[str, str]]:

@@ -232,7 +232,7 @@ function showCheck(check) {
   for (const input of document.querySelectorAll("#captures input")) { input.classList.remove("invalid"); input.title = ""; }
   const box = $("recipe-check");
   box.replaceChildren();
-  box.className = "check " + (check.ok ? "ok" : "bad");
+  box.className = "check " + (check.ok ? "check-ok" : "check-bad");
   box.append(el("div", { "data-testid": "check-verdict", text: check.ok ? "Would run on the cell (schema, reach, collisions, sensor, exposure)" : `Would NOT run: ${check.problems.length} problem(s)` }));
   for (const p of check.problems) {
     box.append(el("div", { class: "problem", "data-testid": "check-problem", "data-kind": p.kind, text: `[${p.kind}] ${p.text}` }));
@@ -255,7 +255,7 @@ async function runCheck() {
   const seq = ++state.checkSeq;
   const r = await api("/api/authoring/check", { name: state.name, recipe: state.draft });
   if (seq !== state.checkSeq) return;  // an older answer after a newer edit
-  if (!r.ok) { $("recipe-check").textContent = r.data.error; $("recipe-check").className = "check bad"; return; }
+  if (!r.ok) { $("recipe-check").textContent = r.data.error; $("recipe-check").className = "check check-bad"; return; }
   showCheck(r.data.check);
 }
 
