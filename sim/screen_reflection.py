@@ -39,10 +39,10 @@ Two evaluations
 Where the fast method departs from the reference (tests/test_screen_reflection.py measures it,
 m = 0.1, screen 300 x 200 mm at 80-200 mm, 4096 reference samples)
 - The BRDF factor is taken out of the integral at the mirror direction (split sum), and the lobe
-  is linearised (a Gaussian on the screen); both are exact for m -> 0. A uniform screen: 0.3-0.8 %
+  is linearised (a Gaussian on the screen); both are exact for m -> 0. A uniform screen: 0.1-0.6 %
   relative RMSE; stripes of 20-60 mm and a 50 mm checker, head-on, at 45 deg and grazing, over the
-  screen's edges, metal and dielectric: 0.7-1.8 % relative RMSE, at most 2.2 % of a white
-  screen's reflection at any point (part of it the reference's own noise).
+  screen's edges, metal and dielectric: 0.6-1.7 % relative RMSE, at most 2.1 % of a white
+  screen's reflection at any point (part of it the reference's own noise; 400 points each).
 - The blur stack blends Gaussians half an octave apart (variance-matched): a sinusoid's
   contrast within ~0.02 of the Gaussian's (of 1).
 - Where the lobe is more than ~2.5 times longer than wide, ``taps`` run out and the minor axis is
