@@ -169,7 +169,7 @@ def _one(args: argparse.Namespace, part: Any, layout: design.Layout, bar: Any) -
     title = f"{layout.name}: {row.poses} poses, {row.exposures} exposures, {row.claimed_pct:.1f}%"
     coverage_png(str(picture), part, plan.owner, labels, title)
     row.picture = str(picture)
-    if args.confirm > 0 and len(layout.lights) == 1 and light0.kind == "projector":
+    if args.confirm > 0 and len(layout.lights) == 1:
         from cell.compose.design import confirm
 
         sub = bar.__class__(total=2 * args.confirm, desc=f"  render {layout.name}", leave=False,
@@ -179,6 +179,10 @@ def _one(args: argparse.Namespace, part: Any, layout: design.Layout, bar: Any) -
             levels=args.levels, rog_mm=args.rog_mm, brightness_pct=80.0,
             band_dn=args.detect_dn, size_mm=args.defect_mm, samples=args.confirm,
             progress=lambda n, _t: sub.update(n - sub.n),
+            screen=(
+                (_screen_pose(light0), not light0.on_tool, design.screen_size_mm(light0))
+                if light0.kind == "screen" else None
+            ),
         )  # fmt: skip
         sub.close()
         row.rendered_pct, row.rendered_se_pct = got["rendered_pct"], got["rendered_se_pct"]

@@ -46,9 +46,16 @@ def confirm(
     unclaimed_poses: int = 3,
     seed: int = 16,
     progress: Callable[[int, int], None] | None = None,
+    screen: tuple[Any, bool, tuple[float, float]] | None = None,
 ) -> dict[str, Any]:
     """Rendered vs claimed coverage of ``plan`` (a cell.planning.planner.Plan with a tool or
-    cell-fixed point source) on ``samples`` claimed and ``samples`` unclaimed faces."""
+    cell-fixed point source) on ``samples`` claimed and ``samples`` unclaimed faces.
+
+    ``screen`` = (mount, fixed, size_mm): the plan's light is a pattern screen (mount in the
+    camera frame, or with ``fixed`` in the part frame), rendered by the reference's fast
+    screen method under each of the fringe images sim/admissibility_screen.py assumes (the
+    brackets as exposure scales of the same render), a pixel changed where any exposure moves
+    it by the band."""
     from cell.geometry.frames import DEFAULT_PROJECTOR_OFFSET
     from cell.lighting import DEFAULT_LIGHTS
     from cell.patterns import render_pattern
@@ -92,6 +99,8 @@ def confirm(
         else:
             proj = cam @ DEFAULT_PROJECTOR_OFFSET
         projector = Projector(proj, view.image, light.throw or 1.875, view.brightness)
+        if screen is not None:
+            return _screen_ok(face, vp)
         vals = []
         for kind in kinds:
             point, t = place_on_face(rng, mesh.triangles[face], mesh.face_normals[face])
@@ -107,6 +116,56 @@ def confirm(
             changed = int((np.abs(img - golden) >= band_dn).any(axis=-1).sum())
             expected = _area(kind, size_mm) * (rig.focal_px / z) ** 2
             vals.append(min(changed / expected, 1.0))
+        comb = min(vals) if plan.aggregate == "min" else float(np.mean(vals))
+        return comb >= plan.settings.chi, comb
+
+    def _screen_ok(face: int, vp: Any) -> tuple[bool, float]:
+        from sim import admissibility_screen as ads
+        from sim import screen_reflection as sr
+
+        assert screen is not None
+        mount, fixed, size = screen
+        cam = vp.camera_to_part
+        pose = np.asarray(mount) if fixed else cam @ np.asarray(mount)
+        spec = ads.Screen(pose, size)
+        white = float(sr.table_lookup(sr.brdf_table(mpart.material), np.array([1.0]))[0])
+        radiance = spec.mirror_fs / white
+        w_px = 256
+        xs = ((np.arange(w_px) + 0.5) / w_px - 0.5) * size[0]
+        h_px = max(2, round(w_px * size[1] / size[0]))
+        ys = (0.5 - (np.arange(h_px) + 0.5) / h_px) * size[1]
+        images = []
+        for axis, coord in ((0, xs), (1, ys)):
+            for j in range(spec.phases):
+                f = 0.5 + 0.5 * np.cos(
+                    2 * np.pi * coord / spec.period + 2 * np.pi * j / spec.phases
+                )
+                img = (
+                    np.tile(f[None, :], (h_px, 1)) if axis == 0 else np.tile(f[:, None], (1, w_px))
+                )
+                images.append(np.repeat(img[..., None], 3, axis=-1))
+        srcs = [sr.ScreenSource(pose, size, im, radiance) for im in images]
+        rend = NumpyMeshRenderer("standard", screen_method="fast")
+        vals = []
+        for kind in kinds:
+            point, t = place_on_face(rng, mesh.triangles[face], mesh.face_normals[face])
+            u, v, z = project(rig, cam, point[None])[0]
+            cx, cy = rig.principal_px
+            intr = Intrinsics(WINDOW_PX, WINDOW_PX, rig.focal_px,
+                              cx - (u - WINDOW_PX / 2), cy - (v - WINDOW_PX / 2))  # fmt: skip
+            dft = MeshDefect(kind, tuple(point), int(face), size_mm, tuple(t))  # type: ignore[arg-type]
+            d = mpart.with_defects([dft])
+            changed = np.zeros((WINDOW_PX, WINDOW_PX), bool)
+            for src in srcs:
+                scene = MeshScene(mpart, intr, cam, None, exposure=1.0, screen=src)
+                g_raw = rend.render(scene)
+                d_raw = rend.render(scene.with_(part=d))
+                for b in spec.brackets:
+                    g_dn = sensor.expose(g_raw * b).astype(np.int32)
+                    d_dn = sensor.expose(d_raw * b).astype(np.int32)
+                    changed |= (np.abs(d_dn - g_dn) >= band_dn).any(axis=-1)
+            expected = _area(kind, size_mm) * (rig.focal_px / z) ** 2
+            vals.append(min(int(changed.sum()) / expected, 1.0))
         comb = min(vals) if plan.aggregate == "min" else float(np.mean(vals))
         return comb >= plan.settings.chi, comb
 
