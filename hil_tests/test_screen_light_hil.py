@@ -19,10 +19,13 @@ async def test_a_tool_mounted_screen_cell_opens_and_captures(tmp_path):
     cfg = config.load(ROOT / "cell" / "data" / "sim-cell-screen.yaml")
     (light,) = cfg.lights
     assert light.kind == "screen" and light.on_tool
-    cam = cfg.devices["camera"]
+    cam, robot = cfg.devices["camera"], cfg.devices["robot"]
     small = replace(cam, options={**cam.options, "width_px": 320, "height_px": 256,
                                   "focal_px": 600})  # fmt: skip
-    cfg = replace(cfg, devices={**cfg.devices, "camera": small}, data_dir=tmp_path)
+    # ur-rtde's ports are fixed: a robot twin of its own address beside other tests' cells
+    own = replace(robot, options={**robot.options, "host": "127.0.0.67"})
+    devices = {**cfg.devices, "camera": small, "robot": own}
+    cfg = replace(cfg, devices=devices, data_dir=tmp_path)
     cell = await compose.open_cell(cfg)
     try:
         assert cell.camera is not None and cell.screen is not None
