@@ -20,7 +20,7 @@ SAMPLE = ["plc-heartbeat@capture", "camera-stale@capture", "host-store-writer@wa
 
 @pytest.mark.timeout(600)  # teach, the defect chosen, three rows, on a shared 2-core machine
 def test_a_sample_of_the_fault_matrix(tmp_path: Path) -> None:
-    results = asyncio.run(run_matrix(tmp_path, rows(SAMPLE)))
+    results = asyncio.run(run_matrix(tmp_path, rows(SAMPLE), robot_host="127.0.0.85"))
     assert [f"{r.key}@{r.phase}" for r in results] == SAMPLE
     for r in results:
         assert not r.false_ok, r

@@ -85,16 +85,17 @@ def alive(pid: int) -> bool:
 def start(config: Path, log: Path) -> subprocess.Popen[str]:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     env.setdefault("PYOPENGL_PLATFORM", "egl")
-    return subprocess.Popen(
-        [*CELL, "run", "--config", str(config), "--start", "--operator-port", "0"],
-        stdout=subprocess.PIPE,
-        stderr=log.open("a"),
-        stdin=subprocess.DEVNULL,
-        text=True,
-        cwd=ROOT,
-        env=env,
-        start_new_session=True,  # its own group: the safety net can end it and its twins
-    )
+    with log.open("a") as err:  # the child has its own copy of the descriptor
+        return subprocess.Popen(
+            [*CELL, "run", "--config", str(config), "--start", "--operator-port", "0"],
+            stdout=subprocess.PIPE,
+            stderr=err,
+            stdin=subprocess.DEVNULL,
+            text=True,
+            cwd=ROOT,
+            env=env,
+            start_new_session=True,  # its own group: the safety net can end it and its twins
+        )
 
 
 def first_line(proc: subprocess.Popen[str], timeout_s: float = 180.0) -> str:
@@ -111,6 +112,7 @@ def kill_shift(
     max_delay_s: float = 14.0,
     say: Callable[[str], object] = print,
     after_kill: Callable[[KillReport], object] | None = None,
+    warmup_parts: int = 0,
 ) -> KillReport:
     """Run ``cell run`` on ``config`` and SIGKILL it ``kills`` times (see the module docstring).
     Each kill comes a random 0.5 .. ``max_delay_s`` s after the controller's first line (start-up,
@@ -147,6 +149,13 @@ def kill_shift(
                 elif row.verdict == "OK":
                     report.in_flight_ok += 1
             pending = []
+            if report.kills == 0 and warmup_parts:  # the first kill finds results to keep
+                until = time.monotonic() + 300
+                while len(committed_rows(db)) < len(known) + warmup_parts:
+                    if time.monotonic() > until or proc.poll() is not None:
+                        report.problems.append(f"no {warmup_parts} part(s) inspected in 300 s")
+                        break
+                    time.sleep(0.5)
             time.sleep(rng.uniform(0.5, max_delay_s))
             kids = twins_of(proc.pid)
             proc.send_signal(signal.SIGKILL)
@@ -160,6 +169,8 @@ def kill_shift(
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(30)
+            if proc.stdout is not None:
+                proc.stdout.close()
         report.kills += 1
         after = committed_rows(db)
         changed = [k for k, row in known.items() if after.get(k) != row]
@@ -195,10 +206,12 @@ def kill_shift(
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(30)
+            if proc.stdout is not None:
+                proc.stdout.close()
     return report
 
 
-def prepare(work: Path) -> Path:
+def prepare(work: Path, robot_host: str = "127.0.0.82") -> Path:
     """The matrix's cell config for ``cell run`` with an endless infeed of good parts, taught."""
     import asyncio
 
@@ -206,7 +219,7 @@ def prepare(work: Path) -> Path:
 
     from .rig import teach_once, write_config
 
-    config = write_config(work, robot_host="127.0.0.82")
+    config = write_config(work, robot_host=robot_host)
     asyncio.run(teach_once(config))
     doc = yaml.safe_load(config.read_text())
     args = doc["devices"]["plc"]["twin"]["args"]

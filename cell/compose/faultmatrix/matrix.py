@@ -26,8 +26,9 @@ async def run_matrix(
     rows: list[tuple[Fault, str]],
     runs: int = 1,
     progress: Any = None,
+    robot_host: str = "127.0.0.81",
 ) -> list[RowResult]:
-    config = write_config(work)
+    config = write_config(work, robot_host=robot_host)
     await teach_once(config)
     results: list[RowResult] = []
     cell: MatrixCell | None = None
