@@ -35,6 +35,8 @@ expect = sync_api.expect
 WAIT_MS = 20_000
 expect.set_options(timeout=WAIT_MS)
 PLAN_MS = 240_000  # a coarse plan on a shared 2-core machine
+TAUGHT = """() => /taught 2 parts|the cell: |failed/.test(
+  document.querySelector('[data-testid=teach-msg]').textContent)"""
 PREVIEW_MS = 180_000  # the camera twin starts in its own process
 TEACH_MS = 420_000  # the simulated cell's start and a few rendered parts
 ENDED = """() => /%$/.test(document.querySelector('[data-testid=plan-coverage]').textContent)
@@ -196,7 +198,8 @@ def test_an_engineer_takes_the_emblem_from_mesh_to_an_active_recipe(cell_run, br
 
     page.get_by_test_id("teach-parts").fill("2")
     page.get_by_test_id("recipe-teach").click()
-    expect(page.get_by_test_id("teach-msg")).to_contain_text("taught 2 parts", timeout=TEACH_MS)
+    page.wait_for_function(TAUGHT, timeout=TEACH_MS)  # taught, or the cell said why not
+    expect(page.get_by_test_id("teach-msg")).to_contain_text("taught 2 parts")
     row = page.locator('[data-testid=recipe-row][data-recipe=emblem][data-version="1"]')
     expect(row).to_contain_text("taught (2 parts")
     page.get_by_test_id("recipe-activate").click()

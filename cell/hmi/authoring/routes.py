@@ -179,7 +179,7 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
     @author()
     async def job(request: web.Request) -> web.StreamResponse:
         j = job_of(request)
-        svc.plan_progress(j)
+        svc.progress(j)
         return web.json_response({"ok": True, "job": j.to_dict()})
 
     @author()

@@ -249,6 +249,17 @@ class Authoring:
         job.result = {"by": user}
         return job
 
+    def progress(self, job: Job) -> None:
+        """What a running job is doing: a plan's stage; a teach's last error from the cell (a
+        controller that aborted, say, teaches nothing more until it is cancelled)."""
+        if job.kind == "plan":
+            self.plan_progress(job)
+        elif job.kind == "teach" and job.state == "running":
+            error = last_error(job.folder / "teach.stderr.log")
+            if error:
+                base = job.message.split(" · the cell: ")[0]
+                job.message = f"{base} · the cell: {error}"
+
     def plan_progress(self, job: Job) -> None:
         """A plan prints only its result: its stage from the files it writes (recipe, table,
         pictures), in between the time against the last plan of the same inputs."""
@@ -418,6 +429,18 @@ def _number(body: dict[str, Any], key: str, default: float, lo: float, hi: float
     if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
         raise AuthoringError(f"{key}: a number from {lo:g} to {hi:g}, got {v!r}")
     return float(v)
+
+
+def last_error(log: Path, tail_bytes: int = 8192) -> str:
+    """The last ERROR line a ``cell`` process logged, without its time stamp."""
+    try:
+        with open(log, "rb") as f:
+            f.seek(max(0, log.stat().st_size - tail_bytes))
+            lines = f.read().decode(errors="replace").splitlines()
+    except OSError:
+        return ""
+    errors = [x for x in lines if " ERROR " in x]
+    return errors[-1].split(": ", 1)[-1][:200] if errors else ""
 
 
 def _in_parts(folder: Path, mesh: str) -> bool:

@@ -312,7 +312,9 @@ async function teach() {
   const r = await api(`/api/authoring/recipes/${state.name}/v/${state.version}/teach`, { parts: Number($("teach-parts").value) });
   if (!r.ok) { say("teach-msg", r.data.error, true); return; }
   $("recipe-teach").disabled = true;
-  const j = await follow(r.data.job.id, "teach-progress", "teach-msg", null);
+  $("teach-cancel").disabled = false;
+  $("teach-cancel").onclick = () => api(`/api/authoring/jobs/${r.data.job.id}/cancel`, {});
+  const j = await follow(r.data.job.id, "teach-progress", "teach-msg", "teach-cancel");
   $("recipe-teach").disabled = false;
   if (!j) return;
   say("teach-msg", `taught ${j.result.parts} parts: golden ${j.result.golden}`);
