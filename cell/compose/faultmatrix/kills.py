@@ -126,12 +126,19 @@ def kill_shift(
     idle = 0  # kills in a row that saw the cell inspect nothing
     for _ in range(kills):
         if idle >= 3:  # a cell that refuses its golden set as stale inspects nothing: reteach
-            import asyncio
-
-            from .rig import teach_once
-
-            asyncio.run(teach_once(config))
+            # as its own process: this one's idea of the renderer's version is the one it
+            # imported, `cell run` computes it anew (the sources changed under a running test)
+            taught = subprocess.run(
+                [*CELL, "teach", "--config", str(config), "--parts", "2"],
+                capture_output=True,
+                text=True,
+                cwd=ROOT,
+                timeout=900,
+                check=False,
+            )
             report.reteaches += 1
+            if taught.returncode != 0:
+                report.problems.append(f"reteach failed: {taught.stderr[-300:]}")
             idle = 0
         proc = start(config, log)
         try:
