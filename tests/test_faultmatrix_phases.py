@@ -76,3 +76,29 @@ async def test_an_injection_that_fails_is_reported_and_the_call_goes_on() -> Non
     assert isinstance(t.error, RuntimeError)
     with pytest.raises(ValueError, match="unknown phase"):
         PhaseTrigger(c, "lunch", inject, captures=2)
+
+
+async def test_the_injection_ends_even_when_the_fault_cancels_the_call() -> None:
+    """A fault that aborts the cell cancels the inspection whose call fired it (a killed PLC):
+    the injection still ends and says when (it hung the PLC-kill rows before)."""
+    import asyncio
+
+    log: list[str] = []
+    c = cell(log)
+    gate = asyncio.Event()
+
+    async def inject() -> None:
+        await gate.wait()  # e.g. the killed twin's exit
+
+    t = PhaseTrigger(c, "capture", inject, captures=2)
+    call = asyncio.create_task(c.camera.capture())
+    await asyncio.sleep(0.01)
+    call.cancel()  # the controller aborts and cancels the inspection
+    gate.set()
+    with pytest.raises(asyncio.CancelledError):
+        await call
+    for _ in range(100):
+        if t.fired_at is not None:
+            break
+        await asyncio.sleep(0.01)
+    assert t.fired_at is not None and t.error is None

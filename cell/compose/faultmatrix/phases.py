@@ -84,16 +84,27 @@ class PhaseTrigger:
         @functools.wraps(own)
         async def wrapper(*args: Any, **kwargs: Any) -> Any:
             if before:
-                await self._run()  # the fault is in place as the call begins
+                await self._shielded()  # the fault is in place as the call begins
                 return await own(*args, **kwargs)
             result = await own(*args, **kwargs)
             self._frames += 1
             if self._frames >= self._captures:
-                await self._run()
+                await self._shielded()
             return result
 
         setattr(device, name, wrapper)
         self._undo.append(lambda: delattr(device, name))
+
+    async def _shielded(self) -> None:
+        """The injection in a task of its own: the fault it makes may abort the cell, which
+        cancels the inspection this call belongs to, and the injection must still finish (a
+        killed PLC twin's exit awaited, ``fired_at`` set)."""
+        if not self._armed:
+            return
+        task = asyncio.get_running_loop().create_task(self._run())
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+        await asyncio.shield(task)
 
     def _on_status(self, snapshot: Any) -> None:
         # result_bits: the verdict is decided and goes out on this scan's write
