@@ -111,7 +111,11 @@ def test_the_physics_rule_plans_without_a_study_and_the_recipe_names_its_faces(
     tmp_path, capsys, small_part
 ):
     out = tmp_path / "recipes" / "block.yaml"
-    res = _plan(capsys, small_part, None, out, "--no-verify", "--exposure-us", "20000")
+    reports = tmp_path / "reports"  # the claimed faces live with the reports, named from the recipe
+    res = _plan(
+        capsys, small_part, None, out, "--no-verify", "--exposure-us", "20000",
+        "--report-dir", str(reports),
+    )  # fmt: skip
     assert res["admissibility"] == "physics" and res["poses"] >= 1
     recipe = load_recipe(out)
     plan = recipe.extra["plan"]
@@ -119,6 +123,7 @@ def test_the_physics_rule_plans_without_a_study_and_the_recipe_names_its_faces(
     assert recipe.camera.exposure_us == 20000
     from cell.planning.coverage import covered_faces
 
+    assert plan["faces"] == "../reports/block.plan.faces.json"
     faces = json.loads((out.parent / plan["faces"]).read_text())["faces"]
     assert covered_faces(recipe).tolist() == faces
     assert res["covered_mm2"] > 0

@@ -418,7 +418,11 @@ def recipe_dict(
                 "defect_mm": args.defect_mm,
                 "band_dn": args.detect_dn,
             },
-            "faces": f"{name}.plan.faces.json",
+            # the claimed faces, relative to the recipe (the report folder may be elsewhere)
+            "faces": os.path.relpath(
+                Path(args.report_dir or args.out.parent).resolve() / f"{name}.plan.faces.json",
+                args.out.resolve().parent,
+            ),
             "study_map": plan.label,
         }
     else:
