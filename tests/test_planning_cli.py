@@ -127,6 +127,12 @@ def test_the_physics_rule_plans_without_a_study_and_the_recipe_names_its_faces(
     faces = json.loads((out.parent / plan["faces"]).read_text())["faces"]
     assert covered_faces(recipe).tolist() == faces
     assert res["covered_mm2"] > 0
+    # re-planning keeps the recipe's exposure, so the physics plans at the one it runs with
+    out.write_text(out.read_text().replace("exposure_us: 20000", "exposure_us: 30000", 1))
+    _plan(capsys, small_part, None, out, "--no-verify", "--report-dir", str(reports))
+    again = load_recipe(out)
+    assert again.camera.exposure_us == 30000
+    assert again.extra["plan"]["physics"]["exposure_us"] == 30000
 
 
 def test_the_papers_rule_ignores_the_lighting_angle(tmp_path, capsys, small_part):

@@ -83,8 +83,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--exposure-us",
         type=float,
-        default=41700.0,
-        help="physics: the recipe's exposure (default 41.7 ms, the shipped recipes')",
+        default=None,
+        help="physics: the recipe's exposure (default: the exposure of the recipe re-planned "
+        "into, which re-planning keeps, else 41.7 ms, the shipped recipes')",
     )
     p.add_argument("--levels", type=int, default=20, help="physics: the pattern's levels")
     p.add_argument(
@@ -145,6 +146,8 @@ def run(args: argparse.Namespace) -> int:
         part = load_part(args.part)
         defects = tuple(args.defects.split(",")) if args.defects else None
         if physics_rule:
+            if getattr(args, "exposure_us", None) is None:
+                args.exposure_us = _kept_exposure_us(args.out)
             physics = physics_rule_of(args, defects)
         else:
             maps = success_maps(
@@ -236,6 +239,17 @@ RECIPE_KEY_ORDER = (
     *("schema", "id", "name", "version", "part", "pattern", "camera", "captures"),
     *("detection", "golden", "notes", "plan"),
 )
+
+
+def _kept_exposure_us(out: Path, default: float = 41700.0) -> float:
+    """The exposure a re-plan keeps (the existing recipe's camera, KEPT_ON_REPLAN), so that the
+    physics plans at the exposure the recipe will run with."""
+    try:
+        old = yaml.safe_load(out.read_text()) if out.is_file() else None
+        value = float(old["camera"]["exposure_us"])
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
+        return default
+    return value if value > 0 and np.isfinite(value) else default
 
 
 def _keep_author_settings(recipe: dict[str, Any], out: Path) -> dict[str, Any]:
