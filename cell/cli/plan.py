@@ -245,7 +245,7 @@ def _kept_exposure_us(out: Path, default: float = 41700.0) -> float:
     """The exposure a re-plan keeps (the existing recipe's camera, KEPT_ON_REPLAN), so that the
     physics plans at the exposure the recipe will run with."""
     try:
-        old = yaml.safe_load(out.read_text()) if out.is_file() else None
+        old: Any = yaml.safe_load(out.read_text()) if out.is_file() else None
         value = float(old["camera"]["exposure_us"])
     except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
         return default
