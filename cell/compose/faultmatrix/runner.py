@@ -29,6 +29,7 @@ log = logging.getLogger(__name__)
 
 SETTLE_S = 70.0  # the part's fate: the PLC twin's own result timeout is 60 s
 HOLD_CHECK_S = 1.5  # after the cause is gone, the cell must still wait for the operator
+MIN_FAULT_S = 6.0  # a fault lasts at least this long (the heartbeat watch needs its 3 s)
 
 
 @dataclass
@@ -132,10 +133,12 @@ async def run_row(
         # the part's fate under the fault
         t0 = time.monotonic()
         while time.monotonic() - t0 < SETTLE_S:
-            if serial is not None and await _bin_of(m, serial):
-                break
-            if m.state is State.ABORTED and time.monotonic() - t0 > 3.0:
-                break
+            # the fault stays MIN_FAULT_S, whatever the part did meanwhile
+            if time.monotonic() - t0 >= MIN_FAULT_S:
+                if m.state is State.ABORTED:
+                    break
+                if serial is not None and await _bin_of(m, serial):
+                    break
             await asyncio.sleep(0.2)
         await asyncio.sleep(0.5)
         r.aborted = State.ABORTED in seen_states or State.ABORTING in seen_states
