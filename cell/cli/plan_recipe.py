@@ -1,0 +1,188 @@
+"""What ``cell plan`` writes as the recipe (cell/cli/plan.py): the recipe's fields from the plan,
+the author's settings a re-plan keeps, and the validated write."""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import zlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from cell.planning.planner import Plan
+from cell.recipe.schema import SCHEMA, load_recipe
+
+KEPT_ON_REPLAN = ("id", "camera", "detection", "golden", "notes")
+RECIPE_KEY_ORDER = (
+    *("schema", "id", "name", "version", "part", "pattern", "camera", "captures"),
+    *("detection", "golden", "notes", "plan"),
+)
+
+
+def kept_exposure_us(out: Path, default: float = 41700.0) -> float:
+    """The exposure a re-plan keeps (the existing recipe's camera, KEPT_ON_REPLAN), so that the
+    physics plans at the exposure the recipe will run with."""
+    try:
+        old: Any = yaml.safe_load(out.read_text()) if out.is_file() else None
+        value = float(old["camera"]["exposure_us"])
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
+        return default
+    return value if value > 0 and np.isfinite(value) else default
+
+
+def keep_author_settings(recipe: dict[str, Any], out: Path) -> dict[str, Any]:
+    """Re-planning into an existing recipe keeps what its author set that planning does not
+    decide (id, camera, detection, golden, notes); captures, part, pattern and plan are new."""
+    if not out.is_file():
+        return recipe
+    try:
+        old = yaml.safe_load(out.read_text())
+    except (OSError, yaml.YAMLError):
+        return recipe
+    if not isinstance(old, dict):
+        return recipe
+    merged = dict(recipe)
+    for key in KEPT_ON_REPLAN:
+        if key in old:
+            merged[key] = old[key]
+    order = [*RECIPE_KEY_ORDER]
+    return {k: merged[k] for k in order if k in merged}
+
+
+def write_recipe(out: Path, text: str) -> None:
+    """Write the recipe only once it validates, so a recipe folder never holds a bad one."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(text)
+    try:
+        load_recipe(tmp)
+    except Exception:
+        tmp.unlink()
+        raise
+    os.replace(tmp, out)
+
+
+def recipe_dict(
+    plan: Plan, args: argparse.Namespace, name: str, study: Path, travel_is_robot: bool
+) -> dict[str, Any]:
+    smap = plan.success
+    physics_rule = plan.physics is not None
+    rog = smap.rog_mm if smap is not None else (args.rog_mm or 0.6)
+    levels = smap.levels if smap is not None else int(args.levels)
+    captures: list[dict[str, Any]] = []
+    phases = int(getattr(args, "phases", 1))
+    for r in plan.rows:
+        capture = {
+            "yaw_deg": r.yaw_deg,
+            "pitch_deg": r.pitch_deg,
+            "standoff_mm": plan.rig.standoff_mm,
+            "roi": {
+                "x_px": r.roi_x_px,
+                "y_px": r.roi_y_px,
+                "width_px": r.roi_width_px,
+                "height_px": r.roi_height_px,
+            },
+        }
+        # Further exposures at the same pose with the pattern at other phases: the robot stays,
+        # the screen shifts (a defect under a region's centre lies on an edge in the other).
+        captures.append(capture)
+        for k in range(1, phases):
+            captures.append({**capture, "pattern_shift": {"x": k / phases, "y": k / phases}})
+    mesh = _mesh_ref(plan.part.source, args.part, args.out)
+    if physics_rule:
+        source: dict[str, Any] = {
+            "admissibility": "physics",
+            "physics": {
+                "rule": "sim/admissibility.py",
+                "exposure_us": args.exposure_us,
+                "defect_mm": args.defect_mm,
+                "band_dn": args.detect_dn,
+            },
+            # the claimed faces, relative to the recipe (the report folder may be elsewhere)
+            "faces": os.path.relpath(
+                Path(args.report_dir or args.out.parent).resolve() / f"{name}.plan.faces.json",
+                args.out.resolve().parent,
+            ),
+            "study_map": plan.label,
+        }
+    else:
+        digest = hashlib.sha256(study.read_bytes()).hexdigest()[:16]
+        source = {
+            "admissibility": plan.rule,
+            "study": str(study),
+            "study_sha256_16": digest,
+            "study_map": plan.label,
+        }
+    return {
+        "schema": SCHEMA,
+        "id": args.id if args.id is not None else 1000 + zlib.crc32(name.encode()) % 60000,
+        "name": name,
+        "version": 1,
+        "part": {"mesh": mesh, "material": args.material},
+        "pattern": {
+            "kind": args.pattern,
+            "rog_mm": rog,
+            # the schema wants >= 2 levels; the reference pattern (one uniform light) uses none
+            "levels": max(levels, 2),
+            "colour": True,
+            "brightness_pct": 80,
+        },
+        # The study's success maps hold at the study's one exposure (a Lambertian white at 80 %
+        # of full scale), which is 10 ms for the camera twin at the 300 mm reference distance;
+        # the physics rule plans at the exposure it is given.
+        "camera": {
+            "exposure_us": int(args.exposure_us) if physics_rule else 10000,
+            "gain_db": 0,
+            "pixel_format": "rgb8",
+        },
+        "captures": captures,
+        "golden": {"path": f"golden/{name}"},
+        "plan": {
+            "tool": "cell plan",
+            "px_per_mm": args.px_per_mm,
+            "chi": args.threshold,
+            "detect_dn": args.detect_dn,
+            **source,
+            "defects": list(plan.defects),
+            "aggregate": plan.aggregate,
+            "coverage_pct": round(plan.coverage_pct, 4),
+            "inspectable_mm2": round(plan.part.inspectable_area_mm2, 3),
+            "optimum_captures": len(plan.optimum.captures) if plan.optimum.optimal else None,
+            "greedy_captures": len(plan.greedy.captures),
+            "tour_s": round(plan.tour_s, 3),
+            "travel_model": "robot twin moveJ" if travel_is_robot else "angular proxy",
+            "phases": phases,
+        },
+    }
+
+
+def _mesh_ref(source: str, part: str, out: Path) -> str:
+    """The recipe's part.mesh: a path relative to the recipe; for a built-in part its committed
+    mesh under parts/ beside the recipe when there is one, else ``builtin:NAME``."""
+    base = out.resolve().parent
+    if source.startswith("builtin:"):
+        stored = base / "parts" / f"{part}.ply"
+        return "parts/" + stored.name if stored.is_file() else source
+    return os.path.relpath(Path(part).resolve(), base)
+
+
+def yaml_text(recipe: dict[str, Any], plan: Plan) -> str:
+    head = (
+        f"# Planned by `cell plan` for {plan.part.source} ({plan.label}).\n"
+        "# Captures are in the order the robot takes them; docs/planning.md explains the method.\n"
+    )
+    return head + yaml.dump(
+        recipe, Dumper=_NoAliases, sort_keys=False, default_flow_style=None, width=100
+    )
+
+
+class _NoAliases(yaml.SafeDumper):
+    """Writes a value shared by two captures (the same ROI, say) out twice: a recipe is read by
+    people, and the recipe reader refuses YAML aliases."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
