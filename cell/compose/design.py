@@ -217,7 +217,11 @@ def summarise(
         p = float(np.mean([r["rendered"] for r in rs])) if rs else 0.0
         est += p * stratum
         if rs:
-            var += (stratum**2) * p * (1 - p) / max(len(rs), 1)
+            # the variance of a share seen as 0 or 1 in few samples is not 0: (k + 1/2) /
+            # (n + 1) in the binomial variance (Jeffreys' centre) keeps it honest
+            k = sum(bool(r["rendered"]) for r in rs)
+            q = (k + 0.5) / (len(rs) + 1)
+            var += (stratum**2) * q * (1 - q) / len(rs)
         out[f"{name}_sampled"] = len(rs)
         out[f"{name}_confirmed_share"] = round(p, 4)
         out[f"{name}_pct"] = round(100 * stratum / total_mm2, 3)
