@@ -130,6 +130,9 @@ class HmiServer:
         app = web.Application(client_max_size=self.max_body, middlewares=[self._guard])
         pages.add_routes(app, self)
         api.add_routes(app, self)
+        from cell.hmi.authoring import add_routes as add_authoring  # engineers' recipe pages
+
+        add_authoring(app, self)
         users_api.add_routes(app, self)
         drawing_api.add_routes(app, self)
         return app
