@@ -77,3 +77,17 @@ def test_a_bad_layout_is_refused_naming_the_field(tmp_path, capsys, small_part):
 
 def test_cycle_time_counts_moves_and_exposures():
     assert design.cycle_s(10.0, 4, 41700) == pytest.approx(10.0 + 4 * (0.0417 + 0.083))
+
+
+def test_the_rendered_estimate_weighs_each_stratum_by_its_area_and_never_claims_certainty():
+    import numpy as np
+
+    from cell.compose.design import summarise
+
+    rows = [{"claimed": True, "rendered": True}] * 6 + [{"claimed": False, "rendered": False}] * 6
+    s = summarise(rows, np.array([30.0, 70.0]), np.array([0]), np.array([1]), 100.0)
+    assert s["rendered_pct"] == 30.0 and s["claimed_minus_rendered_pct"] == 0.0
+    assert s["rendered_se_pct"] > 5.0  # 6 draws of all or none do not pin a share down
+    half = [{"claimed": False, "rendered": k % 2 == 0} for k in range(10)]
+    s = summarise(half, np.array([30.0, 70.0]), np.array([0]), np.array([1]), 100.0)
+    assert s["rendered_pct"] == 35.0  # nothing claimed sampled: that stratum counts 0
