@@ -53,6 +53,9 @@ class CellSettings:
     result_ack_timeout_s: float = 10.0
     cycle_timeout_s: float = 120.0
     plc_heartbeat_timeout_s: float = 3.0
+    # a device fault (screen, camera, robot) in this many parts in a row aborts the cell: a dead
+    # device must not reject the line's whole production, one INCOMPLETE part at a time
+    device_fault_abort_after: int = 3
 
 
 @dataclass(frozen=True)

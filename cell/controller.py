@@ -23,6 +23,7 @@ from enum import StrEnum
 from cell.clock import Clock
 from cell.config import CellSettings
 from cell.cycle import Inspector, Outcome, PartInfo
+from cell.device_faults import DeviceFaultCount
 from cell.hal import DeviceError, Plc, PlcInputs, PlcOutputs, PlcResult, RobotSafety
 from cell.packml import Command, InvalidCommand, PackML, State
 from cell.status import Alarm, AlarmCode, CellStatus, Interlocks, PartResult, RecipeRef, Verdict
@@ -78,10 +79,11 @@ class CellController:
         # clear or reset checks the stop is gone; nothing resets it by itself).
         self._robot_safety = robot_safety
         self._robot_stopped = False
+        self._settings = settings or CellSettings()
+        self._device_faults = DeviceFaultCount(self._settings.device_fault_abort_after)
         self._inspector = inspector
         self.status = status
         self._clock = clock
-        self._settings = settings or CellSettings()
         self._auto_start = auto_start
         self.packml = PackML()
         self.packml.subscribe(self._on_state_change)
@@ -328,12 +330,14 @@ class CellController:
             await self._cancel_cycle("held (door opened)", keep_part=True)
             self.packml.state_complete()
         elif state is State.CLEARING:
+            self._device_faults.reset()
             await self._check_robot_stop()
             left = self.status.reset_alarms(self._present_conditions())
             if left:
                 log.warning("alarms still present after clear: %s", [c.name for c in left])
             self.packml.state_complete()
         elif state is State.RESETTING:
+            self._device_faults.reset()
             await self._check_robot_stop()
             self.status.reset_alarms(self._present_conditions())
             self._phase = Phase.WAIT_PART
@@ -451,7 +455,23 @@ class CellController:
             ):
                 log.error("robot protective stop (part %d): %s", result.serial, outcome.reason)
             self._abort("robot protective stop")
+        self._device_fault(result, outcome)
         log.info("part %d: %s (%s)", result.serial, result.verdict.value, result.reason)
+
+    def _device_fault(self, result: PartResult, outcome: Outcome) -> None:
+        """A device's fault that ended a part's cycle: its alarm (cell.device_faults)."""
+        code = self._device_faults.note(outcome)
+        if code is None:
+            return
+        why = f"{outcome.device_fault} fault (part {result.serial}): {outcome.reason}"
+        if self.status.raise_alarm(code, why):
+            log.error("%s", why)
+        else:
+            log.warning("%s (%d in a row)", why, self._device_faults.in_a_row)
+        if self._device_faults.reached():
+            log.error("%d parts in a row ended by device faults", self._device_faults.in_a_row)
+            self._device_faults.reset()
+            self._abort(f"device faults in {self._device_faults.limit:g} parts in a row")
 
     async def _cancel_cycle(self, why: str, keep_part: bool = False) -> None:
         """Stop an inspection in flight. Its part becomes INCOMPLETE, never OK.

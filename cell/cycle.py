@@ -59,6 +59,10 @@ class Outcome:
     # what the cycle learnt of each device's link ("robot", "screen", "camera": up or down)
     links: dict[str, bool] = field(default_factory=dict)
     protective_stop: bool = False  # the robot stopped itself during the cycle
+    # the device ("robot", "screen", "camera") whose fault ended or spoilt the cycle (its error,
+    # or a frame the camera gave before); None when none did. A protective stop is not one: it
+    # has its own alarm and path (``protective_stop``).
+    device_fault: str | None = None
 
 
 class Inspector(Protocol):

@@ -45,6 +45,7 @@ async def test_a_stale_frame_is_not_compared_and_the_part_is_never_ok(tmp_path) 
     record = await engine.run(plan, gold, PartInfo(1, 1))
     assert record.outcome.verdict is Verdict.INCOMPLETE, record.outcome.reason
     assert "stale frame" in record.outcome.reason
+    assert record.outcome.device_fault == "camera"  # the camera's fault: CAMERA_FAULT
     assert record.captures[0].result is not None  # the first frame was fresh and compared
     assert record.captures[1].frame is None and record.captures[1].result is None
     # and on the next part even the first capture is stale: nothing is compared

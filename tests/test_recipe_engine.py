@@ -170,12 +170,14 @@ async def test_camera_timeout_makes_incomplete_never_ok(setup):
     assert "no frame" in record.outcome.reason
     # the cycle reports the camera's link as down (the HMI shows it), the others as up
     assert record.outcome.links == {"robot": True, "screen": True, "camera": False}
+    assert record.outcome.device_fault == "camera"  # the controller raises CAMERA_FAULT
 
 
 async def test_a_clean_cycle_reports_every_device_link_up(setup):
     _, base, gold, plan = setup
     record, _ = await run(plan, gold, [base.astype(np.uint8)])
     assert record.outcome.links == {"robot": True, "screen": True, "camera": True}
+    assert record.outcome.device_fault is None
 
 
 async def test_unalignable_is_incomplete_not_nok(setup):
@@ -184,6 +186,7 @@ async def test_unalignable_is_incomplete_not_nok(setup):
     record, _ = await run(plan, gold, [base.astype(np.uint8), noise])
     assert record.outcome.verdict is Verdict.INCOMPLETE
     assert "unalignable" in record.outcome.reason
+    assert record.outcome.device_fault is None  # no device said it failed
 
 
 async def test_no_golden_data_is_incomplete(setup):
@@ -320,3 +323,24 @@ async def test_a_protective_stop_mid_move_is_incomplete_and_says_so(setup):
     assert record.outcome.verdict is Verdict.INCOMPLETE
     assert record.outcome.protective_stop and "protective stop" in record.outcome.reason
     assert record.outcome.links["robot"] is True  # a stop is not a lost link
+    assert record.outcome.device_fault is None  # the stop has its own alarm and path
+
+
+async def test_a_refused_pattern_is_the_screens_fault(setup):
+    """A device error that is not a lost link (the screen refused or misreported the pattern)
+    still names its device: the controller raises that device's alarm (issue 19)."""
+    from cell.hal import DeviceProtocolError
+
+    _, base, gold, plan = setup
+    log = Log()
+    screen = FakeScreen(log)
+
+    async def garbled(spec):
+        raise DeviceProtocolError("screen", "answer 'xq!' is not a reply")
+
+    screen.show_pattern = garbled
+    engine = RecipeEngine(FakeRobot(log), screen, FakeCamera(log, [base]), ManualClock())
+    record = await engine.run(plan, gold, PartInfo(1, 1))
+    assert record.outcome.verdict is Verdict.INCOMPLETE
+    assert record.outcome.device_fault == "screen"
+    assert record.outcome.links["screen"] is True  # a bad answer is not a lost link

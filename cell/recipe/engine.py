@@ -116,6 +116,7 @@ class RecipeEngine:
         moving = False
         failures: list[str] = []
         failed: DeviceError | None = None  # the device error that ended the cycle
+        stale = False  # the camera gave a frame it gave before (a camera fault, not the part's)
         settings = compare_settings_of(recipe)
         try:
             for step in plan.steps:
@@ -152,7 +153,7 @@ class RecipeEngine:
                     if last is not None and key[0] <= last[0] and key[1] <= last[1]:
                         # the contract says a frame is exposed after its trigger; one the camera
                         # gave before (another pose, pattern or part) is never compared
-                        rec.frame = None
+                        rec.frame, stale = None, True
                         rec.error = f"stale frame (sequence {key[0]} again): not compared"
                     rec.timings["capture_s"] = time.perf_counter() - tc
                     if self.last_pattern_s is not None:  # uploaded for this capture
@@ -204,6 +205,7 @@ class RecipeEngine:
             outcome,
             links=self._links_after(failed),
             protective_stop=isinstance(failed, ProtectiveStop),
+            device_fault=self._faulted(failed, stale),
         )
         timings["cycle_s"] = time.perf_counter() - t0
         timings["overhead_s"] = max(
@@ -234,6 +236,20 @@ class RecipeEngine:
                 if failed.device == getattr(device, "name", role):
                     links[role] = False
         return links
+
+    def _faulted(self, failed: DeviceError | None, stale: bool) -> str | None:
+        """The role of the device whose error ended the cycle (any but a protective stop, which
+        has its own path), else "camera" if it gave a stale frame, else None. An error naming
+        no device of the cell's is put on none (the part is INCOMPLETE all the same)."""
+        if failed is not None and not isinstance(failed, ProtectiveStop):
+            for role, device in (
+                ("robot", self.robot),
+                ("screen", self.screen),
+                ("camera", self.camera),
+            ):
+                if failed.device == getattr(device, "name", role):
+                    return role
+        return "camera" if stale else None
 
     async def _show(self, step: ShowPattern) -> None:
         t = time.perf_counter()

@@ -263,6 +263,14 @@ class MatrixCell:
             await asyncio.sleep(0.2)
         return None
 
+    async def operator_stop_and_reset(self, timeout_s: float = 30.0) -> None:
+        """A running cell with a latched alarm: the operator's Stop, then Reset (auto start)."""
+        ctl = self.c.controller
+        assert ctl is not None
+        ctl.request(Command.STOP, "fault matrix operator")
+        await self.wait(lambda: self.state is State.STOPPED, timeout_s, "the cell stopped")
+        await self.operator_reset(timeout_s)
+
     async def operator_reset(self, timeout_s: float = 30.0) -> None:
         """The operator's Clear (if aborted) and Reset, as the line panel's reset button
         would give them, until the cell runs again (auto start). Raises RigError if refused."""

@@ -155,6 +155,12 @@ async def run_row(
             t_reset = time.monotonic()
             await m.operator_reset()
             r.recovery_s = time.monotonic() - t_reset
+        elif seen_alarms & m.alarms():
+            # the cell ran on with this row's alarm latched (a device fault, an ack timeout):
+            # the operator stops it and resets, as PackML has a reset only from Stopped
+            t_reset = time.monotonic()
+            await m.operator_stop_and_reset()
+            r.recovery_s = time.monotonic() - t_reset
         # the part under test leaves the line, then a good part must pass again
         if serial is not None:
             await _binned(m, serial, SETTLE_S)
@@ -198,6 +204,9 @@ def judge(r: RowResult, fault: Fault) -> bool:
         return False
     if fault.tolerated:
         return r.verdict == "NOK" and not r.alarms and not r.aborted
+    if fault.alarm_if_spoilt and r.verdict == "NOK":
+        # the driver rode the fault out and the defect was found: nothing to raise
+        return not r.alarms and not r.aborted
     if fault.expect_alarms and not (fault.expect_alarms & set(r.alarms)):
         return False
     return r.aborted == fault.abort

@@ -39,6 +39,9 @@ class Fault:
     expect_alarms: frozenset[str] = frozenset()
     abort: bool = False
     tolerated: bool = False
+    # expect_alarms only where the fault spoilt the part (INCOMPLETE); where the driver rode it
+    # out (NOK: the defect found) the row must raise no alarm and run on
+    alarm_if_spoilt: bool = False
     note: str = ""
     tags: tuple[str, ...] = field(default_factory=tuple)
 
@@ -198,6 +201,12 @@ async def store_released(_m: MatrixCell, scratch: dict[str, Any]) -> None:
 
 # --------------------------------------------------------------------------------- table
 LINK = frozenset({"PLC_LINK_LOST"})
+# A device fault that spoilt the part raises that device's alarm (alarm_if_spoilt: none where
+# the driver rode it out); the line runs on for one such part: the controller aborts only after
+# cell.device_fault_abort_after of them in a row.
+SCREEN = frozenset({"SCREEN_FAULT"})
+ROBOT = frozenset({"ROBOT_FAULT"})
+CAMERA = frozenset({"CAMERA_FAULT"})
 FAULTS: tuple[Fault, ...] = (
     Fault("none", "-", "no fault (baseline)", ("wait_part",), _nothing, _nothing,
           tolerated=True),
@@ -214,38 +223,43 @@ FAULTS: tuple[Fault, ...] = (
     Fault("plc-no-ack", "PLC", "result ack never comes", ("signal",), plc_fault("never_ack"),
           plc_clear, frozenset({"RESULT_ACK_TIMEOUT"})),
     Fault("screen-garbage", "screen", "garbage (3 answers)", ("moving", "pattern"),
-          screen_fault("garble", count=3), screen_clear),
+          screen_fault("garble", count=3), screen_clear, SCREEN, alarm_if_spoilt=True),
     Fault("screen-silence", "screen", "silence (muted)", ("moving", "pattern"),
-          screen_fault("mute"), screen_clear),
+          screen_fault("mute"), screen_clear, SCREEN, alarm_if_spoilt=True),
     Fault("screen-drop-line", "screen", "dropped answer line", ("moving", "pattern"),
-          screen_fault("drop_answers", count=1), screen_clear),
+          screen_fault("drop_answers", count=1), screen_clear, SCREEN,
+          alarm_if_spoilt=True),
     Fault("screen-link", "screen", "link dropped", ("moving", "pattern"),
-          screen_fault("drop_link"), _nothing),
+          screen_fault("drop_link"), _nothing, SCREEN, alarm_if_spoilt=True),
     Fault("screen-reboot", "screen", "reboot mid-pattern", ("pattern", "capture"),
-          screen_fault("reboot", boot_s=0.5), _nothing),
+          screen_fault("reboot", boot_s=0.5), _nothing, SCREEN, alarm_if_spoilt=True),
     Fault("screen-wrong", "screen", "wrong pattern shown", ("pattern",),
-          screen_fault("wrong_pattern", count=1), screen_clear),
+          screen_fault("wrong_pattern", count=1), screen_clear, SCREEN,
+          alarm_if_spoilt=True),
     Fault("robot-pstop", "robot", "protective stop mid-move", ("moving",),
           robot_fault("protective_stop", after_s=0.05), unlock_pstop,
           frozenset({"ROBOT_PROTECTIVE_STOP"}), abort=True),
     Fault("robot-dashboard-stop", "robot", "program stopped from the dashboard",
-          ("moving", "capture"), dashboard_stop, _nothing),
+          ("moving", "capture"), dashboard_stop, _nothing, ROBOT, alarm_if_spoilt=True),
     Fault("robot-rtde-stall", "robot", "RTDE stall (3 s)", ("moving",),
-          robot_fault("stall", duration_s=3.0), robot_resume, tags=("rtde",)),
+          robot_fault("stall", duration_s=3.0), robot_resume, ROBOT, alarm_if_spoilt=True,
+          tags=("rtde",)),
     Fault("robot-rtde-drop", "robot", "RTDE connections dropped", ("moving",),
-          robot_fault("drop"), _nothing, tags=("rtde",)),
+          robot_fault("drop"), _nothing, ROBOT, alarm_if_spoilt=True, tags=("rtde",)),
     Fault("robot-restart", "robot", "controller restart (2 s down)", ("moving",),
-          robot_fault("restart", down_s=2.0), robot_back, tags=("rtde",)),
+          robot_fault("restart", down_s=2.0), robot_back, ROBOT, alarm_if_spoilt=True,
+          tags=("rtde",)),
     Fault("camera-timeout", "camera", "timeout (no frames)", ("capture",),
-          camera_fault("no_frames"), camera_clear),
+          camera_fault("no_frames"), camera_clear, CAMERA, alarm_if_spoilt=True),
     Fault("camera-black", "camera", "black frame", ("capture",), camera_fault("black"),
-          camera_clear),
+          camera_clear, note="unalignable: no device error, so no alarm"),
     Fault("camera-saturated", "camera", "saturated frame", ("capture",),
-          camera_fault("saturated"), camera_clear),
+          camera_fault("saturated"), camera_clear,
+          note="unalignable: no device error, so no alarm"),
     Fault("camera-stale", "camera", "stale frame", ("capture",), camera_fault("stale"),
-          camera_clear),
+          camera_clear, CAMERA, alarm_if_spoilt=True),
     Fault("camera-restart", "camera", "stream restart (link down, back)", ("capture",),
-          camera_fault("disconnect"), camera_clear),
+          camera_fault("disconnect"), camera_clear, CAMERA, alarm_if_spoilt=True),
     Fault("host-disk-full", "host", "results database full (max_page_count)",
           ("wait_part", "moving", "compare"), disk_full, disk_freed),
     Fault("host-store-writer", "host", "store locked by another writer",

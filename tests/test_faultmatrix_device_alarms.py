@@ -1,0 +1,37 @@
+"""The matrix's judge of a device row: the device's alarm where the fault spoilt the part
+(INCOMPLETE), none where its driver rode it out (NOK, the defect found)."""
+
+from __future__ import annotations
+
+from cell.compose.faultmatrix.runner import RowResult, judge
+from cell.compose.faultmatrix.scenarios import BY_KEY
+
+
+def row(verdict: str, alarms: list[str], aborted: bool = False) -> RowResult:
+    r = RowResult("screen-garbage", "screen", "garbage", "pattern", verdict=verdict, bin="reject")
+    r.alarms, r.aborted, r.next_ok = alarms, aborted, True
+    return r
+
+
+def test_a_spoilt_part_needs_the_devices_alarm_and_no_abort():
+    fault = BY_KEY["screen-garbage"]
+    assert judge(row("INCOMPLETE", ["SCREEN_FAULT"]), fault)
+    assert not judge(row("INCOMPLETE", []), fault)  # the gap the matrix found
+    assert not judge(row("INCOMPLETE", ["CAMERA_FAULT"]), fault)  # another device's
+    assert not judge(row("INCOMPLETE", ["SCREEN_FAULT"], aborted=True), fault)  # one part
+
+
+def test_a_fault_the_driver_rode_out_raises_nothing():
+    fault = BY_KEY["screen-garbage"]
+    assert judge(row("NOK", []), fault)
+    assert not judge(row("NOK", ["SCREEN_FAULT"]), fault)
+
+
+def test_every_screen_camera_and_robot_row_expects_its_devices_alarm():
+    for fault in BY_KEY.values():
+        if fault.device in ("screen", "camera", "robot") and not fault.abort:
+            if fault.key in ("camera-black", "camera-saturated"):  # unalignable: no device error
+                assert not fault.expect_alarms, fault.key
+                continue
+            assert fault.expect_alarms == {f"{fault.device.upper()}_FAULT"}, fault.key
+            assert fault.alarm_if_spoilt, fault.key
