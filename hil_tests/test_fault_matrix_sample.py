@@ -30,3 +30,5 @@ def test_a_sample_of_the_fault_matrix(tmp_path: Path) -> None:
         assert r.next_ok, r
         assert r.expected, r
         assert not r.cell_stalled, r  # the scan loop kept scanning (a locked store waited in it)
+    stale = results[1]  # a stale frame is the camera's fault: its alarm, latched; the line ran on
+    assert "CAMERA_FAULT" in stale.alarms and not stale.aborted, stale
