@@ -1,5 +1,5 @@
 """The matrix's judge of a device row: the device's alarm where the fault spoilt the part
-(INCOMPLETE), none where its driver rode it out (NOK, the defect found)."""
+(INCOMPLETE); a found defect (NOK) with it or with none (the driver rode the fault out)."""
 
 from __future__ import annotations
 
@@ -21,10 +21,12 @@ def test_a_spoilt_part_needs_the_devices_alarm_and_no_abort():
     assert not judge(row("INCOMPLETE", ["SCREEN_FAULT"], aborted=True), fault)  # one part
 
 
-def test_a_fault_the_driver_rode_out_raises_nothing():
+def test_a_found_defect_with_or_without_the_devices_alarm():
     fault = BY_KEY["screen-garbage"]
-    assert judge(row("NOK", []), fault)
-    assert not judge(row("NOK", ["SCREEN_FAULT"]), fault)
+    assert judge(row("NOK", []), fault)  # the driver rode the fault out
+    assert judge(row("NOK", ["SCREEN_FAULT"]), fault)  # it ended the cycle after the defect
+    assert not judge(row("NOK", ["CAMERA_FAULT"]), fault)  # not this fault's
+    assert not judge(row("NOK", ["SCREEN_FAULT"], aborted=True), fault)
 
 
 def test_every_screen_camera_and_robot_row_expects_its_devices_alarm():

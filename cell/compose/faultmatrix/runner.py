@@ -205,8 +205,10 @@ def judge(r: RowResult, fault: Fault) -> bool:
     if fault.tolerated:
         return r.verdict == "NOK" and not r.alarms and not r.aborted
     if fault.alarm_if_spoilt and r.verdict == "NOK":
-        # the driver rode the fault out and the defect was found: nothing to raise
-        return not r.alarms and not r.aborted
+        # the defect was found: the driver rode the fault out (no alarm), or the fault ended the
+        # cycle after the capture that found it (the device's alarm: robot-dashboard-stop while
+        # capturing); anything else is not this fault's
+        return set(r.alarms) <= fault.expect_alarms and not r.aborted
     if fault.expect_alarms and not (fault.expect_alarms & set(r.alarms)):
         return False
     return r.aborted == fault.abort

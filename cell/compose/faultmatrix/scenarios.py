@@ -39,8 +39,8 @@ class Fault:
     expect_alarms: frozenset[str] = frozenset()
     abort: bool = False
     tolerated: bool = False
-    # expect_alarms only where the fault spoilt the part (INCOMPLETE); where the driver rode it
-    # out (NOK: the defect found) the row must raise no alarm and run on
+    # expect_alarms needed only where the fault spoilt the part (INCOMPLETE); with the defect
+    # found (NOK) no alarm (the driver rode it out) or only those; never an abort
     alarm_if_spoilt: bool = False
     note: str = ""
     tags: tuple[str, ...] = field(default_factory=tuple)
@@ -201,9 +201,9 @@ async def store_released(_m: MatrixCell, scratch: dict[str, Any]) -> None:
 
 # --------------------------------------------------------------------------------- table
 LINK = frozenset({"PLC_LINK_LOST"})
-# A device fault that spoilt the part raises that device's alarm (alarm_if_spoilt: none where
-# the driver rode it out); the line runs on for one such part: the controller aborts only after
-# cell.device_fault_abort_after of them in a row.
+# A device fault that spoilt the part raises that device's alarm (alarm_if_spoilt: a found
+# defect, NOK, may have it or none where the driver rode the fault out); the line runs on for
+# one such part: the controller aborts only after cell.device_fault_abort_after in a row.
 SCREEN = frozenset({"SCREEN_FAULT"})
 ROBOT = frozenset({"ROBOT_FAULT"})
 CAMERA = frozenset({"CAMERA_FAULT"})
