@@ -98,6 +98,19 @@ def _number(source: str, where: str, value: Any, *, positive: bool = True) -> fl
     return float(value)
 
 
+def _count(source: str, where: str, value: Any) -> int:
+    """A whole number of things, at least one (a count of parts, not a measure)."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _fail(source, where, f"expected a whole number, got {value!r}")
+    if value < 1:
+        raise _fail(source, where, f"must be >= 1, got {value!r}")
+    return value
+
+
+# CellSettings fields that count things (the others are durations in seconds)
+_COUNTS = ("device_fault_abort_after",)
+
+
 def parse(data: Any, source: str = "<config>", base_dir: Path | None = None) -> CellConfig:
     """Validate a config mapping (as loaded from YAML)."""
     if not isinstance(data, dict):
@@ -118,6 +131,8 @@ def parse(data: Any, source: str = "<config>", base_dir: Path | None = None) -> 
             )
         if key == "name":
             settings[key] = _name(source, "cell.name", value)
+        elif key in _COUNTS:
+            settings[key] = _count(source, f"cell.{key}", value)
         else:
             settings[key] = _number(source, f"cell.{key}", value)
     cell = CellSettings(**settings)

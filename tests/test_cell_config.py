@@ -47,8 +47,25 @@ def test_data_dir_override():
         ({"devices": {}, "recipes": "one.yaml"}, "recipes"),
         ({"devices": {"robot": {"backend": "kuka"}}}, "devices.robot.backend"),
         ({"devices": {}, "datadir": "x"}, "top level"),
+        # a count of parts, not a duration: 2.5 or 0 parts in a row mean nothing
+        (
+            {"cell": {"device_fault_abort_after": 2.5}, "devices": {}},
+            "cell.device_fault_abort_after",
+        ),
+        ({"cell": {"device_fault_abort_after": 0}, "devices": {}}, "cell.device_fault_abort_after"),
+        (
+            {"cell": {"device_fault_abort_after": True}, "devices": {}},
+            "cell.device_fault_abort_after",
+        ),
     ],
 )
 def test_bad_configs_name_the_field(data, field):
     with pytest.raises(config.ConfigError, match=field):
         config.parse(data, "my.yaml")
+
+
+def test_device_fault_abort_after_is_a_count():
+    cfg = config.parse({"cell": {"device_fault_abort_after": 1}, "devices": {}}, "my.yaml")
+    assert cfg.cell.device_fault_abort_after == 1 and isinstance(
+        cfg.cell.device_fault_abort_after, int
+    )

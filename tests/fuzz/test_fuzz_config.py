@@ -37,6 +37,8 @@ def assert_sound(cfg: config.CellConfig) -> None:
         value = getattr(cfg.cell, key)
         if key == "name":
             assert isinstance(value, str) and "/" not in value and value.strip() not in ("", "..")
+        elif key == "device_fault_abort_after":  # a count of parts, not a duration
+            assert isinstance(value, int) and not isinstance(value, bool) and value >= 1
         else:
             assert isinstance(value, float) and math.isfinite(value) and value > 0
     for path in (cfg.data_dir, cfg.recipes_dir, *cfg.recipes):
