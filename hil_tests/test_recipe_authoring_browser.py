@@ -83,16 +83,6 @@ def cell_run(tmp_path_factory) -> Iterator[dict]:
         proc.stdout.close()
 
 
-@pytest.fixture
-def browser() -> Iterator[object]:
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"], headless=True)
-        try:
-            yield b
-        finally:
-            b.close()
-
-
 def log_in(browser, base: str, user: str):
     context = browser.new_context(viewport={"width": 1280, "height": 800})
     page = context.new_page()
