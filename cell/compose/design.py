@@ -354,7 +354,8 @@ def confirm_faces(
         assert screen is not None
         mount, fixed, size = screen
         cam = vp.camera_to_part
-        pose = np.asarray(mount) if fixed else cam @ np.asarray(mount)
+        # the screen's frame where the rule rates it and the twin draws it (not the mount's)
+        pose = ads.screen_pose(np.asarray(mount) if fixed else cam @ np.asarray(mount))
         rule = plan.physics
         option = plan.exposure_sets[k] if plan.exposure_sets else getattr(rule, "full", None)
         if hasattr(rule, "_screen") and option is not None:

@@ -150,14 +150,12 @@ class ScreenRule(PhysicsRule):
         self._fixed = fixed
         self._size = (float(screen_mm[0]), float(screen_mm[1]))
         self._pitch = pitch_mm
-        if fixed:
-            probe = self._screen(self._mount)
-        else:  # the screen where the camera looks straight down on the part (its distance)
-            from cell.geometry.layout import DEFAULT_LAYOUT
-            from cell.planning.rig import planner_pose_fn
+        from cell.geometry.layout import DEFAULT_LAYOUT
+        from cell.planning.rig import planner_pose_fn
 
-            cam0 = planner_pose_fn()(0.0, 0.0, DEFAULT_LAYOUT.standoff_m * 1000.0)
-            probe = self._screen(cam0 @ self._mount)
+        # the screen where the camera looks straight down on the part (its distance)
+        cam0 = planner_pose_fn()(0.0, 0.0, DEFAULT_LAYOUT.standoff_m * 1000.0)
+        probe = self._screen(self.screen_pose(cam0))
         self.probe = probe
         # the pattern's region on the screen's face [mm] (what a recipe's rog_mm states)
         self.region_mm: float | None = (
@@ -199,8 +197,13 @@ class ScreenRule(PhysicsRule):
         brackets = tuple(float(b) for b in probe.brackets)
         return ExposureSet(shifts, brackets, base_us, per_shift)
 
-    def _pose(self, cam: Any) -> Any:
-        return self._mount if self._fixed else cam @ self._mount
+    def screen_pose(self, cam: Any) -> Any:
+        """The screen's frame (sim.admissibility_screen.Screen's) in the part frame for the
+        camera at ``cam``: the mount (camera frame on the tool, part frame when fixed) turned
+        as the camera twin turns it (screen_pose; the image reads the right way from the
+        part). Before, the mount itself was taken: every pose rated under the pattern turned
+        by 180 deg (tests/test_screen_rule_pose.py)."""
+        return self._screen_mod.screen_pose(self._mount if self._fixed else cam @ self._mount)
 
     def __call__(
         self, centroid: Any, normal: Any, camera_to_part: Any, focal_px: float, light_mm: Any
@@ -213,7 +216,7 @@ class ScreenRule(PhysicsRule):
         for g in range(int(group.max()) + 1 if len(group) else 0):
             i = np.flatnonzero(group.reshape(-1) == g)
             cam = camera_to_part[i[0]]
-            screen = self._screen(self._pose(cam))
+            screen = self._screen(self.screen_pose(cam))
             r = self._screen_mod.evaluate(
                 self._physics, screen, centroid[i], normal[i], camera_to_part[i], focal_px
             )
@@ -235,7 +238,7 @@ class ScreenRule(PhysicsRule):
             i = np.flatnonzero(mask)
             if not len(i):
                 return np.zeros(0, bool)
-            screen = self._screen(self._pose(cam), option)
+            screen = self._screen(self.screen_pose(cam), option)
             r = self._screen_mod.evaluate(
                 self._physics, screen, centroid[i], normal[i],
                 np.ascontiguousarray(cams[i]), focal_px,
@@ -247,7 +250,7 @@ class ScreenRule(PhysicsRule):
     def exposure_plan(self, camera_to_part: Any, option: Any) -> list[dict[str, Any]]:
         """What a recipe writes for a pose under ``option``: each exposure's pattern shift and
         exposure time (sim.admissibility_screen.exposure_plan)."""
-        screen = self._screen(self._pose(self._np.asarray(camera_to_part, float)), option)
+        screen = self._screen(self.screen_pose(self._np.asarray(camera_to_part, float)), option)
         return [
             {"pattern_shift": [float(e.shift[0]), float(e.shift[1])],
              "exposure_us": float(e.exposure_us), "bracket": float(e.bracket)}
