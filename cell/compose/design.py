@@ -122,7 +122,8 @@ def design_plan(opts: dict[str, Any], part: Any, layout: Any) -> Any:
     if light0.kind == "screen":
         rule: Any = planner_screen_physics(
             mount=design.screen_mount(light0), fixed=not light0.on_tool,
-            screen_mm=design.screen_size_mm(light0), pitch_mm=light0.pixel_pitch_mm, **physics,
+            screen_mm=design.screen_size_mm(light0), pitch_mm=light0.pixel_pitch_mm,
+            standoff_mm=layout.standoff_mm, **physics,
         )  # fmt: skip
     else:
         rule = planner_physics(**physics)
@@ -131,7 +132,7 @@ def design_plan(opts: dict[str, Any], part: Any, layout: Any) -> Any:
         geo = planner_geometry(light, fixed_ok=True)
         rigs.append(
             Rig(
-                standoff_mm=geo["standoff_mm"],
+                standoff_mm=layout.standoff_mm or geo["standoff_mm"],
                 px_per_mm=opts["px_per_mm"],
                 projector_offset_mm=geo["projector_offset_mm"],
                 light_in_part_mm=geo["light_in_part_mm"],
@@ -192,6 +193,7 @@ def design_summary(plan: Any, opts: dict[str, Any], layout: Any) -> dict[str, An
     ]  # fmt: skip
     row = {
         "poses": len(plan.order),
+        "standoff_mm": round(float(plan.rig.standoff_mm), 1),
         "exposures": int(exposures),
         "claimed_pct": round(plan.coverage_pct, 2),
         "reachable_pct": round(100 * plan.problem.reachable_area / plan.problem.total_area, 2),

@@ -137,6 +137,7 @@ class ScreenRule(PhysicsRule):
         fixed: bool,
         screen_mm: tuple[float, float],
         pitch_mm: float | None = None,
+        standoff_mm: float | None = None,
         **settings: Any,
     ) -> None:
         super().__init__(**settings)
@@ -153,8 +154,10 @@ class ScreenRule(PhysicsRule):
         from cell.geometry.layout import DEFAULT_LAYOUT
         from cell.planning.rig import planner_pose_fn
 
-        # the screen where the camera looks straight down on the part (its distance)
-        cam0 = planner_pose_fn()(0.0, 0.0, DEFAULT_LAYOUT.standoff_m * 1000.0)
+        # the screen where the camera looks straight down on the part at the plan's working
+        # distance (the pattern's regions are sized in angle seen from the part)
+        distance = standoff_mm if standoff_mm is not None else DEFAULT_LAYOUT.standoff_m * 1e3
+        cam0 = planner_pose_fn()(0.0, 0.0, distance)
         probe = self._screen(self.screen_pose(cam0))
         self.probe = probe
         # the pattern's region on the screen's face [mm] (what a recipe's rog_mm states)

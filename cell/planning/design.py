@@ -59,6 +59,9 @@ class Layout:
     lights: tuple[LightSource, ...]
     exposure_us: float
     source: str
+    # the head's working distance [mm] (camera to the part's centre at every pose, the lens
+    # keeping the planner's scale); None: the cell layout's standoff
+    standoff_mm: float | None = None
 
 
 def load_layout(path: str | Path) -> Layout:
@@ -69,7 +72,7 @@ def load_layout(path: str | Path) -> Layout:
         raise LayoutError(f"{path}: {exc}") from None
     if not isinstance(raw, dict):
         raise LayoutError(f"{path}: expected a mapping with name, lights")
-    unknown = set(raw) - {"name", "description", "exposure_us", "lights"}
+    unknown = set(raw) - {"name", "description", "exposure_us", "standoff_mm", "lights"}
     if unknown:
         raise LayoutError(f"{path}: unknown keys {sorted(map(str, unknown))}")
     name = raw.get("name", path.stem)
@@ -80,11 +83,22 @@ def load_layout(path: str | Path) -> Layout:
         raise LayoutError(f"{path}: exposure_us: expected a positive number, got {exposure!r}")
     if not math.isfinite(float(exposure)):
         raise LayoutError(f"{path}: exposure_us: expected a finite number, got {exposure!r}")
+    standoff = raw.get("standoff_mm")
+    if standoff is not None and (
+        isinstance(standoff, bool)
+        or not isinstance(standoff, int | float)
+        or not math.isfinite(float(standoff))
+        or not 50.0 <= float(standoff) <= 1000.0
+    ):
+        raise LayoutError(f"{path}: standoff_mm: expected 50-1000 mm, got {standoff!r}")
     try:
         lights = parse_lights(raw.get("lights"), f"{path}: lights")
     except LightingError as exc:
         raise LayoutError(str(exc)) from None
-    return Layout(name, str(raw.get("description", "")), lights, float(exposure), str(path))
+    return Layout(
+        name, str(raw.get("description", "")), lights, float(exposure), str(path),
+        None if standoff is None else float(standoff),
+    )  # fmt: skip
 
 
 def unmodelled(layout: Layout) -> str | None:
