@@ -51,7 +51,7 @@ from cell.planning.admissible import (
     read_study_rows,
     success_maps,
 )
-from cell.planning.ordering import angular_proxy
+from cell.planning.ordering import angular_proxy, tour_routes
 from cell.planning.parts import load_part
 from cell.planning.planner import Plan, PlanSettings, make_plan, uncovered_reasons
 from cell.planning.report import coverage_png, success_map_png, table_csv, table_markdown
@@ -229,8 +229,12 @@ def run(args: argparse.Namespace) -> int:
     stem = report_dir / name
     report_dir.mkdir(parents=True, exist_ok=True)
     wrote_recipe = False
+    # each move's route (its via points where the straight joint path collides)
+    routes = tour_routes([(v.yaw_deg, v.pitch_deg) for v in plan.capture_views], travel_fn)
     if plan.order:
-        recipe = recipe_dict(plan, args, name, study, travel_is_robot=not args.no_robot)
+        recipe = recipe_dict(
+            plan, args, name, study, travel_is_robot=not args.no_robot, routes=routes
+        )
         recipe = keep_author_settings(recipe, args.out)
         write_recipe(args.out, yaml_text(recipe, plan))
         wrote_recipe = True
@@ -257,6 +261,7 @@ def run(args: argparse.Namespace) -> int:
         )
     summary = _summary(plan, verify, time.perf_counter() - t_start, int(getattr(args, "phases", 1)))
     summary.update(
+        via_moves=None if routes is None else sum(bool(r.via) for r in routes),
         recipe=str(args.out) if wrote_recipe else None,
         table=f"{stem}.plan.md",
         picture=f"{stem}.plan.png",
@@ -393,7 +398,8 @@ def _summary(
         "candidates": len(plan.candidates),
         "unreachable_candidates": len(plan.unreachable),
         "tour_s": round(plan.tour_s, 3),
-        # moves of the tour whose straight joint path collides (each costs COLLIDING_MOVE_S)
+        # moves of the tour with no collision-free route, straight or through one or two via
+        # points (each costs COLLIDING_MOVE_S)
         "colliding_moves": int(plan.tour_s // compose.COLLIDING_MOVE_S),
         "seconds": round(seconds, 2),
     }

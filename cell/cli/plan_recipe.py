@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from cell.planning.ordering import Route
 from cell.planning.planner import Plan
 from cell.recipe.schema import SCHEMA, load_recipe
 
@@ -66,9 +67,23 @@ def write_recipe(out: Path, text: str) -> None:
     os.replace(tmp, out)
 
 
+def _via(route: Route | None) -> list[dict[str, float]]:
+    if route is None or not route.free:  # no free route: the check names the colliding move
+        return []
+    return [{"yaw_deg": float(y), "pitch_deg": float(p)} for y, p in route.via]
+
+
 def recipe_dict(
-    plan: Plan, args: argparse.Namespace, name: str, study: Path, travel_is_robot: bool
+    plan: Plan,
+    args: argparse.Namespace,
+    name: str,
+    study: Path,
+    travel_is_robot: bool,
+    routes: list[Route] | None = None,
 ) -> dict[str, Any]:
+    """The recipe's fields from ``plan``; ``routes`` (cell.planning.ordering.tour_routes: home,
+    each pose, home) puts each move's via points on the first exposure of the pose it goes to,
+    and the last move's in ``motion.retract_via``."""
     smap = plan.success
     physics_rule = plan.physics is not None
     rog = smap.rog_mm if smap is not None else (args.rog_mm or 0.6)
@@ -90,6 +105,7 @@ def recipe_dict(
                 "height_px": r.roi_height_px,
             },
         }
+        via = _via(routes[k]) if routes is not None else []
         if screen is not None:  # the pose's own exposures: each shift at each bracket
             cam = plan.candidates[plan.order[k]].camera_to_part
             for e in screen.exposure_plan(cam, plan.exposure_sets[k]):
@@ -97,11 +113,13 @@ def recipe_dict(
                 shot = {**capture, "exposure_us": round(float(e["exposure_us"]), 1)}
                 if sx or sy:
                     shot["pattern_shift"] = {"x": sx, "y": sy}
+                if via:  # on the way to the pose: its first exposure only
+                    shot["via"], via = via, []
                 captures.append(shot)
             continue
         # Further exposures at the same pose with the pattern at other phases: the robot stays,
         # the screen shifts (a defect under a region's centre lies on an edge in the other).
-        captures.append(capture)
+        captures.append({**capture, "via": via} if via else capture)
         for j in range(1, phases):
             captures.append({**capture, "pattern_shift": {"x": j / phases, "y": j / phases}})
     mesh = _mesh_ref(plan.part.source, args.part, args.out)
@@ -129,11 +147,14 @@ def recipe_dict(
             "study_sha256_16": digest,
             "study_map": plan.label,
         }
-    motion = None
+    motion: dict[str, Any] | None = None
     if getattr(args, "joint_speed", None) is not None or getattr(args, "joint_accel", None):
         v, a = getattr(args, "joint_speed", None), getattr(args, "joint_accel", None)
         motion = {"joint_speed_rad_s": 1.05 if v is None else float(v),
                   "joint_accel_rad_s2": 1.4 if a is None else float(a)}  # fmt: skip
+    retract_via = _via(routes[-1]) if routes else []
+    if retract_via:
+        motion = {**(motion or {}), "retract_via": retract_via}
     out = {
         "schema": SCHEMA,
         "id": args.id if args.id is not None else 1000 + zlib.crc32(name.encode()) % 60000,
@@ -172,6 +193,11 @@ def recipe_dict(
             "greedy_captures": len(plan.greedy.captures),
             "tour_s": round(plan.tour_s, 3),
             "travel_model": "robot twin moveJ" if travel_is_robot else "angular proxy",
+            **(
+                {"via_moves": sum(bool(r.via) for r in routes),
+                 "colliding_moves": sum(not r.free for r in routes)}
+                if routes is not None else {}
+            ),
             "phases": phases,
             **(
                 {"exposures_per_pose": [e.as_dict() for e in plan.exposure_sets]}

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from typing import Any
 
-# The travel cost of a move whose straight joint path collides (a tour shows it as >= this).
+# The travel cost added to a move with no collision-free route (straight, or through one or two
+# via viewpoints): a tour shows each such move as >= this.
 COLLIDING_MOVE_S = 1000.0
 
 
@@ -22,12 +23,16 @@ def planner_robot(
     """(reach_fn, travel_fn) from the robot twin's reachability map: viewpoints reachable without
     collision, and moveJ time between the joint configurations the map chose, at the leading
     joint's ``speed_rad_s`` and ``accel_rad_s2`` (default: URScript's movej defaults, what the
-    recipe engine sends unless the recipe says otherwise)."""
+    recipe engine sends unless the recipe says otherwise). ``travel_fn`` is a
+    :class:`cell.planning.ordering.ViaRouter`: a move whose straight joint path collides goes
+    through one or two via viewpoints of the map (its ``route``), and costs COLLIDING_MOVE_S on
+    top only where no collision-free route exists."""
     from dataclasses import replace
 
     import numpy as np
 
     from cell.geometry.layout import DEFAULT_LAYOUT
+    from cell.planning.ordering import ViaRouter
     from sim.robot.collision import CollisionChecker
     from sim.robot.motion import movej_time_s
     from sim.robot.reach import reach_map
@@ -40,22 +45,16 @@ def planner_robot(
         return [q.get((float(y), float(p))) is not None for y, p in views]
 
     checker = CollisionChecker(layout)
-    free: dict[tuple[Any, Any], bool] = {}
 
-    def travel(a: tuple[float, float], b: tuple[float, float]) -> float:
-        qa, qb = q.get((float(a[0]), float(a[1]))), q.get((float(b[0]), float(b[1])))
-        if qa is None or qb is None:
-            raise ValueError(f"no joint configuration for viewpoint {a if qa is None else b}")
-        # moveJ goes straight in joint space; the map checked that path only between grid
-        # neighbours, and a tour may join any two captures: a move whose path collides costs
-        # COLLIDING_MOVE_S, so the ordering takes it only where no collision-free tour exists.
-        key = (qa, qb) if qa <= qb else (qb, qa)
-        if key not in free:
-            free[key] = checker.first_collision(np.stack([qa, qb])) is None
-        move = movej_time_s(qa, qb, speed_rad_s, accel_rad_s2)
-        return move + (0.0 if free[key] else COLLIDING_MOVE_S)
+    # moveJ goes straight in joint space; the map checked that path only between grid
+    # neighbours, and a tour may join any two captures: each leg is checked here
+    def leg_free(qa: Any, qb: Any) -> bool:
+        return checker.first_collision(np.stack([qa, qb])) is None
 
-    return reach, travel
+    def leg_s(qa: Any, qb: Any) -> float:
+        return movej_time_s(qa, qb, speed_rad_s, accel_rad_s2)
+
+    return reach, ViaRouter(q, leg_free, leg_s, COLLIDING_MOVE_S)
 
 
 def planner_face_id_renderer(

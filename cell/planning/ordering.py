@@ -13,13 +13,20 @@ root provides it, else :func:`angular_proxy`: the rotation between the two camer
 covered with a trapezoid profile at moveJ's default speed and acceleration (1.05 rad/s,
 1.4 rad/s^2), on the grounds that turning the camera by an angle about the part centre turns the
 wrist and base joints by about that angle (a joint-free proxy, reported as such).
+
+Where the robot's straight joint path between two viewpoints collides, :class:`ViaRouter` routes
+the move through one or two other reachable viewpoints whose legs are each collision-free (the
+fastest such route; moveJ stops at each via point, so the route's time is the sum of its legs),
+and charges a fixed penalty only where no such route exists.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -57,6 +64,121 @@ def angular_proxy(
         return trapezoid_s(math.acos(cos), speed_rad_s, accel_rad_s2)
 
     return travel
+
+
+View = tuple[float, float]
+"""(yaw_deg, pitch_deg)."""
+
+
+@dataclass(frozen=True)
+class Route:
+    """How the robot goes from one viewpoint to the next: through ``via`` (viewpoints, in order;
+    empty for the straight move) in ``seconds`` (the sum of its legs' moveJ times); ``free``:
+    every leg collision-free (False only where no route of at most two via points is)."""
+
+    via: tuple[View, ...]
+    seconds: float
+    free: bool
+
+    def reversed(self) -> Route:
+        return Route(self.via[::-1], self.seconds, self.free)
+
+
+class ViaRouter:
+    """A :data:`TravelFn` over a robot's reachability map (``joints``: viewpoint -> joint
+    configuration) whose straight moves may collide: :meth:`route` gives the fastest
+    collision-free route of at most ``max_via`` via points (each a viewpoint of the map), and a
+    call its seconds, plus ``colliding_s`` where no route is free (the straight move's time
+    then, so the ordering still sees how far it is). ``leg_free(qa, qb)`` checks one straight
+    joint path, ``leg_s(qa, qb)`` times it; both symmetric, so a route back is the route there
+    reversed."""
+
+    def __init__(
+        self,
+        joints: Mapping[View, Any],
+        leg_free: Callable[[Any, Any], bool],
+        leg_s: Callable[[Any, Any], float],
+        colliding_s: float,
+        max_via: int = 2,
+    ) -> None:
+        self.joints = {(float(v[0]), float(v[1])): q for v, q in joints.items() if q is not None}
+        self._free_fn, self._time_fn = leg_free, leg_s
+        self.colliding_s = colliding_s
+        self.max_via = max_via
+        self._free: dict[tuple[View, View], bool] = {}
+        self._time: dict[tuple[View, View], float] = {}
+        self._routes: dict[tuple[View, View], Route] = {}
+        self.legs_checked = 0
+
+    def _key(self, a: View, b: View) -> tuple[View, View]:
+        return (a, b) if a <= b else (b, a)
+
+    def leg_free(self, a: View, b: View) -> bool:
+        k = self._key(a, b)
+        if k not in self._free:
+            self._free[k] = bool(self._free_fn(self.joints[a], self.joints[b]))
+            self.legs_checked += 1
+        return self._free[k]
+
+    def leg_s(self, a: View, b: View) -> float:
+        k = self._key(a, b)
+        if k not in self._time:
+            self._time[k] = float(self._time_fn(self.joints[a], self.joints[b]))
+        return self._time[k]
+
+    def _q(self, v: View) -> View:
+        key = (float(v[0]), float(v[1]))
+        if key not in self.joints:
+            raise ValueError(f"no joint configuration for viewpoint {v}")
+        return key
+
+    def route(self, a: View, b: View) -> Route:
+        a, b = self._q(a), self._q(b)
+        k = self._key(a, b)
+        if k not in self._routes:
+            self._routes[k] = self._search(*k)
+        r = self._routes[k]
+        return r if (a, b) == k else r.reversed()
+
+    def __call__(self, a: View, b: View) -> float:
+        r = self.route(a, b)
+        return r.seconds + (0.0 if r.free else self.colliding_s)
+
+    def _search(self, a: View, b: View) -> Route:
+        if a == b or self.leg_free(a, b):
+            return Route((), self.leg_s(a, b), True)
+        others = [v for v in self.joints if v not in (a, b)]
+        # one via point: candidates by their route's time, the first whose legs are both free
+        # is the fastest (the time is exact, not a bound)
+        if self.max_via >= 1:
+            for t, v in sorted((self.leg_s(a, v) + self.leg_s(v, b), v) for v in others):
+                if self.leg_free(a, v) and self.leg_free(v, b):
+                    return Route((v,), t, True)
+        if self.max_via >= 2:
+            from_a = [v for v in others if self.leg_free(a, v)]
+            to_b = [v for v in others if self.leg_free(v, b)]
+            pairs = sorted(
+                (self.leg_s(a, u) + self.leg_s(u, w) + self.leg_s(w, b), u, w)
+                for u in from_a
+                for w in to_b
+                if u != w
+            )
+            for t, u, w in pairs:
+                if self.leg_free(u, w):
+                    return Route((u, w), t, True)
+        return Route((), self.leg_s(a, b), False)
+
+
+def tour_routes(
+    views: Sequence[View], travel: TravelFn, home: View = (0.0, 0.0)
+) -> list[Route] | None:
+    """The route of each move of the tour home -> ``views`` (in capture order) -> home, or None
+    where ``travel`` is not a :class:`ViaRouter` (the angular proxy: straight moves)."""
+    route = getattr(travel, "route", None)
+    if route is None:
+        return None
+    pts = [home, *views, home]
+    return [route(pts[k], pts[k + 1]) for k in range(len(pts) - 1)]
 
 
 def tour_time_s(order: Sequence[int], cost: np.ndarray) -> float:

@@ -134,7 +134,9 @@ def check_recipe(
         joints_for,
         retract,
     )
-    joints: dict[int, Any] = {s.capture: s.joints for s in plan.steps if isinstance(s, Move)}
+    joints: dict[int, Any] = {
+        s.capture: s.joints for s in plan.steps if isinstance(s, Move) and not s.via
+    }
     last: Any = None
     for i, cap in enumerate(recipe.captures):
         q = joints.get(i, last)
@@ -197,8 +199,8 @@ def _mesh(recipe: Recipe, result: CheckResult) -> None:
 
 
 def _cycle_s(plan: Any, model: CellModel, home: Any) -> float | None:
-    """The cycle as the recipe asks for it: every moveJ (home, captures, home) at the robot's
-    speed, plus each capture's settle and exposure; None without a motion model or where a pose
+    """The cycle as the recipe asks for it: every moveJ (home, captures, home; through each
+    via point, the robot stopping there) at the robot's speed, plus each capture's settle and exposure; None without a motion model or where a pose
     has no configuration. The screen's switch and the compare overlap the moves."""
     if model.move_time_s is None:
         return None

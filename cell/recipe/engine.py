@@ -1,7 +1,8 @@
 """The recipe engine: executes a compiled plan over the device protocols, one flat loop.
 
 Steps that can overlap do: a Move, a ShowPattern and a Configure are started together and
-awaited only at the next Settle, so the pattern is uploaded while the robot moves; each Compare
+awaited only at the next Settle, so the pattern is uploaded while the robot moves (a move
+through via points awaits each leg before the next); each Compare
 runs in a worker thread (OpenCV releases the GIL) while the robot goes to the next capture. A
 cycle therefore costs about motion plus settling plus exposures, and the last compare.
 
@@ -125,6 +126,11 @@ class RecipeEngine:
         try:
             for step in plan.steps:
                 if isinstance(step, Move):
+                    if moving:  # after a via point: the robot runs one motion at a time
+                        tm = time.perf_counter()
+                        await self._await_all(pending)
+                        pending = []
+                        timings["motion_s"] += time.perf_counter() - tm
                     move = (
                         self.robot.move_joints(step.joints, step.speed_rad_s, step.accel_rad_s2)
                         if step.joints is not None

@@ -34,6 +34,14 @@ class Move:
     joints: Joints | None = None
     speed_rad_s: float = 1.05  # moveJ's leading joint (the recipe's motion:)
     accel_rad_s2: float = 1.4
+    # a via point on the way to ``capture`` (its 1-based place among them): the robot stops
+    # there and goes on; no exposure is taken
+    via: int = 0
+
+    @property
+    def label(self) -> str:
+        where = "retract" if self.capture == RETRACT else f"capture {self.capture}"
+        return f"{where}'s via point {self.via}" if self.via else where
 
 
 @dataclass(frozen=True)
@@ -127,7 +135,20 @@ def compile_plan(
     base = screen_pattern(recipe, projector_px_per_mm)
     steps: list[Step] = []
     poses = [pose_for(c.yaw_deg, c.pitch_deg, c.standoff_mm) for c in recipe.captures]
-    joints = joints_for(poses) if joints_for is not None else [None] * len(poses)
+    vias = [[pose_for(y, p, c.standoff_mm) for y, p in c.via] for c in recipe.captures]
+    last_standoff = recipe.captures[-1].standoff_mm
+    retract_vias = [pose_for(y, p, last_standoff) for y, p in recipe.motion.retract_via]
+    # one configuration sequence, via points in their places, so each is chosen from the one
+    # before it as the robot will move
+    sequence = [q for i in range(len(poses)) for q in (*vias[i], poses[i])] + retract_vias
+    known = joints_for(sequence) if joints_for is not None else [None] * len(sequence)
+    at = 0
+    joints, via_joints = [], []
+    for i in range(len(poses)):
+        via_joints.append(known[at : at + len(vias[i])])
+        joints.append(known[at + len(vias[i])])
+        at += len(vias[i]) + 1
+    retract_joints = known[at:]
     shown: PatternSpec | None = None
     speeds = (recipe.motion.joint_speed_rad_s, recipe.motion.joint_accel_rad_s2)
     for i, cap in enumerate(recipe.captures):
@@ -142,11 +163,15 @@ def compile_plan(
             roi=cap.roi,
             pixel_format=recipe.camera.pixel_format,
         )
+        for k, (vp, vq) in enumerate(zip(vias[i], via_joints[i], strict=True)):
+            steps.append(Move(i, vp, vq, *speeds, via=k + 1))
         # A second exposure at the same pose (another pattern phase) needs no move.
-        if i == 0 or poses[i] != poses[i - 1] or joints[i] != joints[i - 1]:
+        if i == 0 or vias[i] or poses[i] != poses[i - 1] or joints[i] != joints[i - 1]:
             steps.append(Move(i, pose, joints[i], *speeds))
         steps += [Configure(settings), Settle(cap.settle_s), Capture(i), Compare(i)]
     if retract is not None:  # overlaps the last compares; the Report waits for both
+        for k, (vp, vq) in enumerate(zip(retract_vias, retract_joints, strict=True)):
+            steps.append(Move(RETRACT, vp, vq, *speeds, via=k + 1))
         steps.append(Move(RETRACT, retract[0], retract[1], *speeds))
     steps.append(Report())
     return Plan(recipe, tuple(steps), tuple(poses))
@@ -176,8 +201,7 @@ def dry_run(
         if isinstance(step, Move) and reach is not None:
             why = reach(step.pose)
             if why:
-                where = "retract" if step.capture == RETRACT else f"capture {step.capture}"
-                problems.append(f"{where}: pose not reachable: {why}")
+                problems.append(f"{step.label}: pose not reachable: {why}")
         elif isinstance(step, Configure):
             s = step.settings
             if not (limits.exposure_min_us <= s.exposure_us <= limits.exposure_max_us):
@@ -202,18 +226,15 @@ def dry_run(
 
 
 def path_problems(plan: Plan, path: PathCheck) -> list[str]:
-    """The moves of one cycle (retract -> captures -> retract) whose path ``path`` refuses."""
+    """The moves of one cycle (retract -> captures -> retract) whose path ``path`` refuses, each
+    leg through a via point on its own."""
     moves = [s for s in plan.steps if isinstance(s, Move) and s.joints is not None]
-    retract = [m for m in moves if m.capture == RETRACT]
-    seq = retract[-1:] + [m for m in moves if m.capture != RETRACT] + retract[-1:]
+    home = [m for m in moves if m.capture == RETRACT and not m.via]
+    seq = home[-1:] + [m for m in moves if m.capture != RETRACT or m.via] + home[-1:]
     out = []
     for a, b in itertools.pairwise(seq):
         assert a.joints is not None and b.joints is not None
         why = path(a.joints, b.joints)
         if why:
-            name = {RETRACT: "retract"}
-            out.append(
-                f"move {name.get(a.capture, f'capture {a.capture}')} -> "
-                f"{name.get(b.capture, f'capture {b.capture}')}: {why}"
-            )
+            out.append(f"move {a.label} -> {b.label}: {why}")
     return out

@@ -54,6 +54,10 @@ class Capture:
     # The pattern's phase for this exposure, (x, y) in regions, each in [0, 1): 0.5 puts region
     # edges where the unshifted pattern has region centres (docs/decisions/0003-second-pattern-phase.md).
     pattern_shift: tuple[float, float] = (0.0, 0.0)
+    # Viewpoints (yaw_deg, pitch_deg) at this capture's standoff the robot passes through, in
+    # order, on its way here: where the straight joint move from the previous pose collides
+    # (cell plan writes them, cell.planning.ordering.ViaRouter). Empty: the straight move.
+    via: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -91,6 +95,9 @@ class Motion:
 
     joint_speed_rad_s: float = 1.05
     joint_accel_rad_s2: float = 1.4
+    # viewpoints (as Capture.via, at the last capture's standoff) on the way from the last
+    # capture back to the cell's home
+    retract_via: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -222,6 +229,25 @@ def _shift(c: _Checker, node: Node | None, path: str) -> tuple[float, float]:
     return (c.number(m, "x", path, 0.0, top, 0.0), c.number(m, "y", path, 0.0, top, 0.0))
 
 
+MAX_VIA = 4  # via points of one move (the planner writes at most 2)
+
+
+def _via(c: _Checker, node: Node | None, path: str) -> tuple[tuple[float, float], ...]:
+    if node is None or node.value is None:
+        return ()
+    if not isinstance(node.value, list) or len(node.value) > MAX_VIA:
+        c.fail(node, path, f"expected a list of at most {MAX_VIA} viewpoints (yaw_deg, pitch_deg)")
+        return ()
+    out = []
+    for k, item in enumerate(node.value):
+        p = f"{path}[{k}]"
+        m = c.mapping(item, p, {"yaw_deg", "pitch_deg"})
+        out.append(
+            (c.number(m, "yaw_deg", p, -90.0, 90.0), c.number(m, "pitch_deg", p, -90.0, 90.0))
+        )
+    return tuple(out)
+
+
 def _climbs_out(path: PurePosixPath) -> bool:
     """Whether a relative path leaves the folder it is resolved against (``a/../../b``)."""
     depth = 0
@@ -338,6 +364,7 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
                     "exposure_us",
                     "settle_s",
                     "pattern_shift",
+                    "via",
                     "note",
                 },
             )
@@ -351,6 +378,7 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
                     exposure_us=None if exp is None else c.number(m, "exposure_us", p, 1.0, 1e7),
                     settle_s=c.number(m, "settle_s", p, 0.0, 10.0, default=0.05),
                     pattern_shift=_shift(c, m.get("pattern_shift"), f"{p}.pattern_shift"),
+                    via=_via(c, m.get("via"), f"{p}.via"),
                 )
             )
 
@@ -384,7 +412,9 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
     )
 
     mm = (
-        c.mapping(top["motion"], "motion", {"joint_speed_rad_s", "joint_accel_rad_s2"})
+        c.mapping(
+            top["motion"], "motion", {"joint_speed_rad_s", "joint_accel_rad_s2", "retract_via"}
+        )
         if "motion" in top
         else {}
     )
@@ -392,6 +422,7 @@ def parse(root: Node, source: str, path: Path | None = None) -> Recipe:
     motion = Motion(  # what the UR driver sends (drivers/ur_robot.py: 3.14 rad/s, 40 rad/s^2)
         c.number(mm, "joint_speed_rad_s", "motion", 0.01, 3.14, m0.joint_speed_rad_s),
         c.number(mm, "joint_accel_rad_s2", "motion", 0.01, 40.0, m0.joint_accel_rad_s2),
+        _via(c, mm.get("retract_via"), "motion.retract_via"),
     )
 
     gm = c.mapping(top.get("golden"), "golden", {"path", "version"})
