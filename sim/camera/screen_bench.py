@@ -3,12 +3,17 @@ printed as a table (a benchmark, not a test).
 
     python -m sim.camera.screen_bench [--sizes 180,360,1455] [--compare 180,360] [--spp 1024]
                                       [--presets draft,standard] [--repeats 3]
+                                      [--layout tool-screen|old-15in]
 
 The scene: the emblem (recipes/parts/emblem.ply, 100 x 100 x 8 mm, metal) seen from 300 mm at
-10 deg off its normal by the cell camera (field 2 x atan(60/300)), a 15.6 inch screen (344 x 194
-mm, 1920 x 1080) carried on the tool 20 mm behind the camera's centre, facing the part, the
-camera looking through it; the screen shows interlaced-xy regions of 192 px (35 mm, ~6 deg
-seen from the part). For each size: the GL renderer's time per preset (median of ``--repeats``
+10 deg off its normal by the cell camera (field 2 x atan(60/300)) under the emblem cell's chosen
+layout (``--layout tool-screen``, recipes/layouts/tool-screen.yaml, cell/data/sim-cell-screen.yaml):
+a 13.3 inch LCD (1920 x 1080 at 0.153 mm: 294 x 165 mm) carried on the tool in the camera's
+image plane, facing the part, the camera looking through it, showing the recipe's pattern
+(recipes/emblem-screen.yaml: interlaced-xy, 20 levels, colour, regions of 159.6 mm, shifted by
+half a region, at 80 % brightness), drawn as the screen twin's firmware draws it. ``--layout
+old-15in`` is the bench's earlier scene: a 15.6 inch screen (344 x 194 mm) 20 mm behind the
+camera's centre showing interlaced-xy regions of 192 px (35 mm). For each size: the GL renderer's time per preset (median of ``--repeats``
 after a warm-up render, which builds the screen's blur stack and compiles the program), and
 where the size is in ``--compare``, the relative RMSE against Mitsuba at ``--spp`` (over the
 whole image) and Mitsuba's own noise (two seeds: RMSE(a - b) / sqrt 2, relative), and the
@@ -25,6 +30,8 @@ import math
 import os
 import statistics
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,17 +42,51 @@ from sim.camera.quality import PRESETS
 from sim.screen_reflection import ScreenSource
 
 EMBLEM = Path(__file__).resolve().parents[2] / "recipes" / "parts" / "emblem.ply"
-SCREEN_MM = (344.0, 194.0)
 SCREEN_PX = (1920, 1080)
-REGION_PX = 192
 
 
-def screen_image() -> np.ndarray:
-    cols = math.ceil(SCREEN_PX[0] / REGION_PX)
-    rows = math.ceil(SCREEN_PX[1] / REGION_PX)
+@dataclass(frozen=True)
+class Layout:
+    """A screen layout the bench renders: the screen's size, how far behind the camera's
+    centre it sits along the optical axis, and the image it shows."""
+
+    size_mm: tuple[float, float]
+    back_mm: float
+    image: Callable[[], np.ndarray]
+
+
+def old_screen_image(region_px: int = 192) -> np.ndarray:
+    """The earlier bench's image: interlaced-xy regions of ``region_px``, 4 levels."""
+    cols = math.ceil(SCREEN_PX[0] / region_px)
+    rows = math.ceil(SCREEN_PX[1] / region_px)
     rgb = patterns.rgb_grid("interlaced-xy", 4, cols, rows).astype(np.float32)
-    big = np.repeat(np.repeat(rgb, REGION_PX, 0), REGION_PX, 1)
+    big = np.repeat(np.repeat(rgb, region_px, 0), region_px, 1)
     return np.ascontiguousarray(big[: SCREEN_PX[1], : SCREEN_PX[0]])
+
+
+# recipes/emblem-screen.yaml's pattern on the 0.153 mm LCD
+RECIPE_REGION_MM = 159.579
+RECIPE_LEVELS = 20
+RECIPE_BRIGHTNESS = 0.8
+PITCH_MM = 0.153
+
+
+def recipe_screen_image(shift: tuple[float, float] = (0.5, 0.5)) -> np.ndarray:
+    """The recipe's pattern as the screen twin's firmware draws it (cell.patterns.render_pattern,
+    the shift rounded as cell.recipe.plan does), in linear units of a full-brightness white."""
+    cell = round(RECIPE_REGION_MM / PITCH_MM)
+    sx, sy = (round(f * cell) % cell for f in shift)
+    fb = patterns.render_pattern(
+        "interlaced-xy", RECIPE_LEVELS, cell, SCREEN_PX[0], SCREEN_PX[1], True, (sx, sy)
+    )
+    return np.ascontiguousarray(fb.astype(np.float32) / 255.0 * RECIPE_BRIGHTNESS)
+
+
+TOOL_SCREEN_MM = (SCREEN_PX[0] * PITCH_MM, SCREEN_PX[1] * PITCH_MM)  # 293.8 x 165.2
+LAYOUTS = {
+    "tool-screen": Layout(TOOL_SCREEN_MM, 0.0, recipe_screen_image),
+    "old-15in": Layout((344.0, 194.0), 20.0, old_screen_image),
+}
 
 
 def tool_screen(camera_pose: np.ndarray, back_mm: float = 20.0) -> np.ndarray:
@@ -60,12 +101,13 @@ def tool_screen(camera_pose: np.ndarray, back_mm: float = 20.0) -> np.ndarray:
     return pose
 
 
-def bench_scene(size_px: int, g: str = "smith") -> MeshScene:
+def bench_scene(size_px: int, g: str = "smith", layout: str = "tool-screen") -> MeshScene:
+    lay = LAYOUTS[layout]
     part = load_part(str(EMBLEM), "metal", name="emblem")
     a = math.radians(10)
     cam = look_at((300 * math.sin(a), 0.0, 300 * math.cos(a) + 4.0), (0, 0, 4.0))
     intr = Intrinsics.from_fov(size_px, size_px, 2 * math.degrees(math.atan(60 / 300)))
-    screen = ScreenSource(tool_screen(cam), SCREEN_MM, screen_image(), radiance=1.0)
+    screen = ScreenSource(tool_screen(cam, lay.back_mm), lay.size_mm, lay.image(), radiance=1.0)
     return MeshScene(part, intr, cam, None, g=g, screen=screen)  # type: ignore[arg-type]
 
 
@@ -98,13 +140,14 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         help="also compare windows of this many pixels at the largest size with Mitsuba",
     )
+    ap.add_argument("--layout", default="tool-screen", choices=sorted(LAYOUTS))
     args = ap.parse_args(argv)
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     from sim.camera.mesh_mitsuba import MeshScreenMitsuba
     from sim.camera.mesh_reference import NumpyMeshRenderer
     from sim.camera.mesh_renderer import MeshRenderer
 
-    print("load:", os.getloadavg(), "cpus:", os.cpu_count())
+    print("load:", os.getloadavg(), "cpus:", os.cpu_count(), "layout:", args.layout)
     sizes = [int(s) for s in args.sizes.split(",") if s]
     compare = {int(s) for s in args.compare.split(",") if s}
     with_numpy = {int(s) for s in args.numpy.split(",") if s}
@@ -113,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{'mitsuba_s':>9} {'numpy_fast':>10} {'numpy_ref':>9}"
     )
     for size in sizes:
-        scene = bench_scene(size)
+        scene = bench_scene(size, layout=args.layout)
         mts = mts_noise = mts_s = None
         if size in compare:
             t0 = time.perf_counter()
@@ -139,7 +182,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"{ms:>9.1f} {fast:>10.4f} {ref:>9.4f}"
             )
     if args.crops:
-        crop_table(max(sizes), args.crops, args.spp, args.presets.split(","), args.msaa)
+        crop_table(
+            max(sizes), args.crops, args.spp, args.presets.split(","), args.msaa, args.layout
+        )
     return 0
 
 
@@ -170,12 +215,15 @@ def _mitsuba_window(scene: MeshScene, window: tuple[int, int, int, int], spp: in
     return img, time.perf_counter() - t0
 
 
-def crop_table(size: int, side: int, spp: int, presets: list[str], msaa: int = 0) -> None:
+def crop_table(
+    size: int, side: int, spp: int, presets: list[str], msaa: int = 0,
+    layout: str = "tool-screen",
+) -> None:  # fmt: skip
     """Windows of the full-size image against Mitsuba rendering the same windows (its film's
     crop) at the full image's pixel scale: the error at the resolution a shift runs at."""
     from sim.camera.mesh_renderer import MeshRenderer
 
-    scene = bench_scene(size)
+    scene = bench_scene(size, layout=layout)
     images = {}
     for name in presets:
         with MeshRenderer(PRESETS[name], screen_msaa=msaa) as r:
