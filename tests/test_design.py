@@ -117,12 +117,15 @@ def test_a_bad_layout_is_refused_naming_the_field(tmp_path, capsys, small_part):
 
 
 def test_cycle_time_counts_moves_and_exposures():
-    assert design.cycle_s(10.0, 4, 41700) == pytest.approx(10.0 + 4 * (0.0417 + 0.083))
+    # each exposure: its time, 50 ms settle, 50 ms read-out, 33 ms pattern switch
+    # (cell.planning.exposures, the model `cell recipe check` counts too)
+    assert design.cycle_s(10.0, 4, 41700) == pytest.approx(10.0 + 4 * (0.0417 + 0.133))
     one = design.ExposureSet(((0.0, 0.0),), (1.0,), 41700)
     both = design.ExposureSet(((0.0, 0.0), (0.5, 0.5)), (1.0, 8.0), 41700)
-    # each pose's own exposures: the x8 bracket integrates 8 times as long
+    # each pose's own exposures: the x8 bracket integrates 8 times as long; the first pattern
+    # at a pose is shown during the move, a bracket shares its shift's pattern
     assert design.cycle_s(10.0, 0, 41700, [one, both]) == pytest.approx(
-        10.0 + (0.0417 + 0.083) + 2 * (0.0417 + 0.083) + 2 * (8 * 0.0417 + 0.083)
+        10.0 + (0.0417 + 0.1) + 2 * (0.0417 + 0.1) + 2 * (8 * 0.0417 + 0.1) + 0.033
     )
 
 

@@ -5,7 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from cell.planning.exposures import EXPOSURE_OVERHEAD_S, ExposureSet, cheapest, family
+from cell.planning.exposures import (
+    EXPOSURE_OVERHEAD_S,
+    PATTERN_SWITCH_S,
+    READOUT_S,
+    SETTLE_S,
+    ExposureSet,
+    cheapest,
+    family,
+)
 
 FULL = ExposureSet(((0.0, 0.0), (0.5, 0.5)), (1.0, 8.0), 41700.0)
 
@@ -16,7 +24,11 @@ def test_the_family_runs_cheapest_first_and_ends_with_the_full_set():
     assert got[-1] == FULL and len(got) == 6
     assert [e.cycle_s for e in got] == sorted(e.cycle_s for e in got)
     assert FULL.count == 4
-    assert abs(FULL.cycle_s - (2 * (0.0417 + 8 * 0.0417) + 4 * EXPOSURE_OVERHEAD_S)) < 1e-9
+    # each exposure's settle and read-out, and one switch (the second shift; the first is
+    # shown during the move, and a bracket shares its shift's pattern)
+    per = SETTLE_S + READOUT_S
+    assert abs(FULL.cycle_s - (2 * (0.0417 + 8 * 0.0417) + 4 * per + PATTERN_SWITCH_S)) < 1e-9
+    assert per + PATTERN_SWITCH_S == EXPOSURE_OVERHEAD_S
 
 
 def test_the_cheapest_subset_keeping_the_credited_faces_wins():

@@ -179,12 +179,14 @@ def design_summary(plan: Any, opts: dict[str, Any], layout: Any) -> dict[str, An
     else:
         per_source = int(getattr(plan.physics, "exposures", 1))
         exposures = int(sum(plan.exposures)) * per_source
+    # moves with no collision-free route: the travel fn (planner_robot's ViaRouter) routes the
+    # others through via points at their legs' time and adds the penalty only to these
     colliding = int(plan.tour_s // COLLIDING_MOVE_S)
     tour = plan.tour_s - colliding * COLLIDING_MOVE_S
     cycle = design.cycle_s(tour, exposures, layout.exposure_us, plan.exposure_sets)
     limits = design.limits_text(uncovered_reasons(plan), total)
     if colliding:
-        limits += f"; {colliding} moves of the tour collide"
+        limits += f"; {colliding} moves of the tour have no collision-free route"
     per_pose = [
         {"n": r.n, "yaw_deg": r.yaw_deg, "pitch_deg": r.pitch_deg, "travel_s": round(r.travel_s, 3),
          **(plan.exposure_sets[k].as_dict() if plan.exposure_sets

@@ -6,8 +6,8 @@ A rule that lights a pose with more than one exposure (the pattern screen: every
 at every bracket) offers a small family of subsets of its full set; after the plan has chosen
 its poses, each pose takes the cheapest subset under which every face it is credited with stays
 admissible (the full set always does: it is what admitted them). Cheapest = the least time the
-subset adds to the cycle (each exposure's time plus the pattern switch and read-out), then the
-fewest exposures.
+subset adds to the cycle (each exposure's time, settle and read-out, and the pattern switches
+no move hides: SETTLE_S, READOUT_S, PATTERN_SWITCH_S), then the fewest exposures.
 """
 
 from __future__ import annotations
@@ -18,9 +18,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# per exposure beyond its own time: the screen's next frame (60 Hz, two frames to settle) and
-# the camera's read-out (a 5 MP frame over GigE at ~100 MB/s)
-EXPOSURE_OVERHEAD_S = 0.083
+from cell.recipe.schema import Capture
+
+# The cycle's model of an exposure beyond its own integration, one for the planner and
+# `cell recipe check` (cell.recipe.check), as the recipe engine spends it: every capture waits
+# its settle after the move (the recipe's default), every frame its read-out (a 5 MP frame over
+# GigE at ~100 MB/s), and a pattern shown at a pose the robot is already at waits for the
+# screen's next frame (60 Hz, two frames to settle); the pose's first pattern is shown while
+# the robot moves there, and brackets of one shift share its frame.
+SETTLE_S = Capture.settle_s
+READOUT_S = 0.050
+PATTERN_SWITCH_S = 0.033
+# an exposure with its own pattern, not hidden by a move (a layout's sources, one each a pose)
+EXPOSURE_OVERHEAD_S = SETTLE_S + READOUT_S + PATTERN_SWITCH_S
 
 
 @dataclass(frozen=True)
@@ -45,9 +55,18 @@ class ExposureSet:
         return per * len(self.shifts) * self.per_shift
 
     @property
+    def switches(self) -> int:
+        """Pattern switches at the pose the robot does not hide: every pattern but the first
+        (shown during the move); a shift's brackets share its pattern."""
+        return max(0, len(self.shifts) * self.per_shift - 1)
+
+    @property
     def cycle_s(self) -> float:
-        """What the set adds to the cycle: its exposures and each one's switch and read-out."""
-        return self.exposure_s + self.count * EXPOSURE_OVERHEAD_S
+        """What the set adds to the cycle: its exposures, each one's settle and read-out, and
+        the switches no move hides."""
+        return (
+            self.exposure_s + self.count * (SETTLE_S + READOUT_S) + self.switches * PATTERN_SWITCH_S
+        )
 
     def items(self) -> list[dict[str, object]]:
         """The captures a recipe writes for the pose, in the order taken: each shift at each

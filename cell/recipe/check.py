@@ -23,7 +23,16 @@ from cell.geometry.cell_model import joints_for_fn, path_check_fn, retract_for
 from cell.geometry.cell_model import tcp_pose_fn as _tcp_pose_fn
 from cell.geometry.layout import CellLayout
 from cell.recipe import golden as golden_mod
-from cell.recipe.plan import RETRACT, Limits, Move, compile_plan, dry_run
+from cell.recipe.plan import (
+    RETRACT,
+    Configure,
+    Limits,
+    Move,
+    Settle,
+    ShowPattern,
+    compile_plan,
+    dry_run,
+)
 from cell.recipe.schema import Recipe, load_recipe, parse
 from cell.recipe.yamlnodes import SchemaError, load
 
@@ -200,20 +209,31 @@ def _mesh(recipe: Recipe, result: CheckResult) -> None:
 
 def _cycle_s(plan: Any, model: CellModel, home: Any) -> float | None:
     """The cycle as the recipe asks for it: every moveJ (home, captures, home; through each
-    via point, the robot stopping there) at the robot's speed, plus each capture's settle and exposure; None without a motion model or where a pose
-    has no configuration. The screen's switch and the compare overlap the moves."""
+    via point, the robot stopping there) at the robot's speed, plus each capture's settle,
+    exposure and read-out and each pattern switch no move hides, the planner's model of an
+    exposure (cell.planning.exposures: SETTLE_S is the recipe's default settle, READOUT_S,
+    PATTERN_SWITCH_S); None without a motion model or where a pose has no configuration. The
+    compares overlap the moves."""
+    from cell.planning.exposures import PATTERN_SWITCH_S, READOUT_S
+
     if model.move_time_s is None:
         return None
     total, previous = 0.0, home
+    moved = switched = False  # since the last Settle: a move, a new pattern
     for step in plan.steps:
         if isinstance(step, Move):
             if step.joints is None:
                 return None
             total += model.move_time_s(previous, step.joints, step.speed_rad_s, step.accel_rad_s2)
-            previous = step.joints
+            previous, moved = step.joints, True
+        elif isinstance(step, ShowPattern):
+            switched = True
+        elif isinstance(step, Settle):
+            total += step.seconds + (PATTERN_SWITCH_S if switched and not moved else 0.0)
+            moved = switched = False
+        elif isinstance(step, Configure):
+            total += step.settings.exposure_us * 1e-6 + READOUT_S
     if not any(isinstance(s, Move) and s.capture == RETRACT for s in plan.steps):
         m = plan.recipe.motion
         total += model.move_time_s(previous, home, m.joint_speed_rad_s, m.joint_accel_rad_s2)
-    for cap in plan.recipe.captures:
-        total += cap.settle_s + (cap.exposure_us or plan.recipe.camera.exposure_us) * 1e-6
     return total
