@@ -94,8 +94,8 @@ class CellController:
         self._last_inputs: PlcInputs | None = None  # the previous scan's, for edges
         self._heartbeat = False
         self._heartbeat_at = 0.0
-        self._plc_beat: tuple[int, float] | None = None
-        self._read_asked_s = 0.0  # when the last good PLC reading was asked for
+        self._plc_beat: tuple[int, float] | None = None  # a count, when first answered
+        self._read_s = (0.0, 0.0)  # when the last good PLC reading was asked for, answered
         self._stop = asyncio.Event()
 
     # -------------------------------------------------------------- operator interface
@@ -155,15 +155,15 @@ class CellController:
 
     # -------------------------------------------------------------- PLC link
     async def _read_plc(self) -> PlcInputs | None:
-        # When the read was asked for: its answer is at least that fresh, however long a busy
-        # host keeps this loop from taking it (the heartbeat watch judges on it, issue 19 s2).
+        # The PLC made its answer between the ask and its arrival, however long a busy host
+        # kept this loop from sending or taking it (the heartbeat watch judges on both).
         asked_s = self._clock.now_s()
         try:
             inputs = await self._plc.read_inputs()
         except DeviceError as exc:
             self._plc_lost(str(exc))
             return None
-        self._read_asked_s = asked_s
+        self._read_s = (asked_s, self._clock.now_s())
         self.status.set_link("plc", True)
         return inputs
 
@@ -190,12 +190,12 @@ class CellController:
         self._abort(f"PLC link lost: {why}")
 
     def _watch_plc_heartbeat(self, inputs: PlcInputs) -> None:
-        # Judged on when each reading was asked for, not when this scan got to it: a scan that
-        # took long (a starved loop) is late, and says nothing of the PLC (found by the fault
-        # matrix's load test: a false PLC_HEARTBEAT_LOST beside two CPU hogs).
-        now = self._read_asked_s
+        # A count is known unchanged only from the answer that first showed it to this ask: a
+        # reading the starved loop took late (issue 19 s2) or sent late (H1: a STOPPED cell
+        # aborted in the authoring browser test at load 8) says nothing of the PLC.
+        now, answered = self._read_s
         if self._plc_beat is None or inputs.heartbeat != self._plc_beat[0]:
-            self._plc_beat = (inputs.heartbeat, now)
+            self._plc_beat = (inputs.heartbeat, answered)
         elif now - self._plc_beat[1] > self._settings.plc_heartbeat_timeout_s:
             age = now - self._plc_beat[1]
             if self.status.raise_alarm(
