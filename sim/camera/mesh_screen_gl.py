@@ -1,5 +1,5 @@
 """What the mesh renderer's screen pass is fed (shaders/mesh_screen_frag.glsl): the screen's blur
-stack as a 3D float texture, the lobe's albedo table, the screen's cell corners and means, its
+stack as a 3D float texture (the screen's coverage, blurred alike, in its alpha), the lobe's albedo table, the screen's cell corners and means, its
 frame; all computed by :mod:`sim.screen_reflection`, so the shader and the numpy fast method read
 the same numbers."""
 
@@ -113,7 +113,10 @@ class ScreenUploads:
         mips, _ = self.stack(screen)
         if key == self._key:
             return
-        data = np.ascontiguousarray(mips.layers, dtype=np.float32)  # (K, H, W, 3)
+        # rgb: the image's blur stack; alpha: the screen's coverage blurred alike (the taps' own
+        # share of the lobe on the screen, which the shader divides out)
+        cover = sp.coverage_mips(screen.image.shape[:2]).layers[..., :1]
+        data = np.ascontiguousarray(np.concatenate([mips.layers, cover], -1), dtype=np.float32)
         depth, h, w = data.shape[:3]
         gl.glActiveTexture(gl.GL_TEXTURE0 + unit)
         gl.glBindTexture(gl.GL_TEXTURE_3D, texture)
@@ -128,7 +131,7 @@ class ScreenUploads:
         gl.glTexParameterfv(gl.GL_TEXTURE_3D, gl.GL_TEXTURE_BORDER_COLOR, [0.0, 0.0, 0.0, 0.0])
         gl.glPixelStorei(gl.GL_UNPACK_ALIGNMENT, 4)
         gl.glTexImage3D(
-            gl.GL_TEXTURE_3D, 0, gl.GL_RGB32F, w, h, depth, 0, gl.GL_RGB, gl.GL_FLOAT, data
+            gl.GL_TEXTURE_3D, 0, gl.GL_RGBA32F, w, h, depth, 0, gl.GL_RGBA, gl.GL_FLOAT, data
         )
         self._key = key
 

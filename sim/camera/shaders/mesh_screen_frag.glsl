@@ -7,6 +7,9 @@
 // screen, anisotropic), up to SCR_TAPS look-ups of the screen's blur stack (a 3D texture:
 // Gaussian blurs half an octave apart, dark beyond the screen) along the footprint's major axis,
 // each tap a microfacet slope traced to the screen,
+// the taps giving the pattern's mean over the screen's part of the lobe (the stack's rgb over its
+// alpha, the screen's coverage blurred alike) and the lobe's share on the screen computed in slope
+// space (mesh_screen_share.glsl) its amount,
 // times the lobe's directional albedo A(N.V) from a table; plus the diffuse term from the exact
 // form factors of SCR_GRID x SCR_GRID cells of the screen (their vector irradiance formed at the
 // vertices and interpolated, N . vector here) times their mean radiance.
@@ -39,6 +42,10 @@ uniform float u_scr_table[SCR_BINS];
 uniform vec3 u_scr_means[SCR_GRID * SCR_GRID];
 
 layout(location = 0) out vec4 frag;
+
+#include "mesh_screen_share.glsl"
+
+const float SHARE_KAPPA = 1e-3;  // the centroid look-up's weight beside the taps'
 
 const float TAP_GAP = 1.5;
 const float JACOBIAN_STEP = 0.5;
@@ -92,9 +99,10 @@ float layer_for(float var)
     return clamp(k + f, 0.0, u_scr_layers - 1.0);
 }
 
-vec3 stack_at(vec2 tuv, float layer)
+// rgb: the image's blur, a: the screen's coverage under the same blur
+vec4 stack_at(vec2 tuv, float layer)
 {
-    return texture(u_scr_stack, vec3(tuv, (layer + 0.5) / u_scr_layers)).rgb;
+    return texture(u_scr_stack, vec3(tuv, (layer + 0.5) / u_scr_layers));
 }
 
 vec2 stack_uv(vec2 xy)
@@ -103,9 +111,10 @@ vec2 stack_uv(vec2 xy)
     return (uv + 0.5) / 2.0;  // the image fills the middle half of the stack
 }
 
-// The screen's radiance (white = 1) under the specular lobe (sim.screen_reflection's
-// traced_lookup): j1, j2 are the mirror hit's derivatives [mm] along the slopes of t1, t2.
-vec3 traced(vec3 p, vec3 N, vec3 V, vec3 t1, vec3 t2, vec2 xy0, float dist0, vec2 j1, vec2 j2)
+// The screen's radiance (white = 1) under the specular lobe and the taps' own coverage (alpha)
+// (sim.screen_prefilter.traced_lookup): j1, j2 are the mirror hit's derivatives [mm] along the
+// slopes of t1, t2.
+vec4 traced(vec3 p, vec3 N, vec3 V, vec3 t1, vec3 t2, vec2 xy0, float dist0, vec2 j1, vec2 j2)
 {
     vec2 sc = vec2(u_scr_tpm.x, -u_scr_tpm.y);  // mm -> texels (v runs down)
     vec2 c1 = j1 * sc, c2 = j2 * sc;
@@ -135,7 +144,7 @@ vec3 traced(vec3 p, vec3 N, vec3 V, vec3 t1, vec3 t2, vec2 xy0, float dist0, vec
         var += w * t * t;
     }
     float scale = sp / sqrt(max(var / wsum, 1e-30));
-    vec3 acc = vec3(0.0);
+    vec4 acc = vec4(0.0);
     for (int i = 0; i < count; ++i) {
         float t = (float(i) - 0.5 * float(count - 1)) * spacing;
         float w = exp(-0.5 * (t / sp) * (t / sp));
@@ -149,6 +158,22 @@ vec3 traced(vec3 p, vec3 N, vec3 V, vec3 t1, vec3 t2, vec2 xy0, float dist0, vec
         }
     }
     return acc / wsum;
+}
+
+// The stack where the lobe's centroid on the screen mirrors the view (kept on the screen),
+// blurred as the lobe at normal incidence (sim.screen_prefilter._centroid_lookup).
+vec4 centroid_lookup(vec3 p, vec3 N, vec3 V, vec3 t1, vec3 t2, vec2 slope)
+{
+    vec3 h = normalize(N + slope.x * t1 + slope.y * t2);
+    vec2 xy;
+    float dist;
+    if (!ray_screen_t(p, mirror_dir(h, V), xy, dist)) {
+        xy = vec2(0.0);
+        dist = length(p - u_scr_pos);
+    }
+    xy = clamp(xy, -0.5 * u_scr_size, 0.5 * u_scr_size);
+    float blur = 1.4142135623730951 * u_mat.z * dist * 0.5 * (u_scr_tpm.x + u_scr_tpm.y);
+    return stack_at(stack_uv(xy), layer_for(blur * blur));
 }
 
 // Irradiance from the screen (white = 1): sum over cells of max(0, N . the cell's vector
@@ -175,7 +200,8 @@ void main()
         if (nv > 0.0) {
             vec2 xy0;
             float dist0;
-            bool front = ray_screen_t(p, mirror_dir(N, V), xy0, dist0);
+            bool hit0 = ray_screen_t(p, mirror_dir(N, V), xy0, dist0);
+            bool front = hit0;
             vec3 t1, t2;
             tangent_frame(N, t1, t2);
             float eps = JACOBIAN_STEP * u_mat.z;
@@ -185,11 +211,17 @@ void main()
             front = front && ray_screen(p, mirror_dir(normalize(N + eps * t2), V), ya);
             front = front && ray_screen(p, mirror_dir(normalize(N - eps * t2), V), yb);
             vec3 spec = vec3(0.0);
-            if (front) {
-                vec2 j1 = (xa - xb) / (2.0 * eps);
-                vec2 j2 = (ya - yb) / (2.0 * eps);
-                spec = albedo_table(clamp(nv, 0.0, 1.0))
-                    * traced(p, N, V, t1, t2, xy0, dist0, j1, j2);
+            vec2 lobe_mid;  // the lobe's centroid on the screen, in slope
+            float share = lobe_share(p, N, V, t1, t2, u_mat.z, hit0, xy0, lobe_mid);
+            if (share > 0.0) {
+                vec4 taps = vec4(0.0);
+                if (front) {
+                    vec2 j1 = (xa - xb) / (2.0 * eps);
+                    vec2 j2 = (ya - yb) / (2.0 * eps);
+                    taps = traced(p, N, V, t1, t2, xy0, dist0, j1, j2);
+                }
+                vec4 sum = taps + SHARE_KAPPA * centroid_lookup(p, N, V, t1, t2, lobe_mid);
+                spec = albedo_table(clamp(nv, 0.0, 1.0)) * share * sum.rgb / max(sum.a, 1e-12);
             }
             vec3 diff = (1.0 - u_mat.w) * albedo / PI * diffuse_irradiance(N);
             rad = u_scr_gain * (spec + diff);
