@@ -89,6 +89,7 @@ def cell_run(tmp_path_factory) -> Iterator[dict]:
         first = json.loads(line)
         first["data_dir"] = tmp / "data"
         first["config"] = config
+        first["log"] = tmp / "cell-run.log"
         yield first
     finally:
         proc.send_signal(signal.SIGINT)
@@ -139,8 +140,24 @@ def test_a_bad_mesh_is_refused_with_the_reason(cell_run, browser, tmp_path):
     assert not any((recipes / ".uploads").glob("*")) if (recipes / ".uploads").is_dir() else True
 
 
+def log_tail(path: Path, lines: int = 30) -> str:
+    """What ``cell run`` logged that explains a failure: its warnings and errors (an alarm's
+    cause, why the cell aborted), then its last lines."""
+    text = path.read_text(errors="replace").splitlines() if path.is_file() else []
+    said = [x for x in text if " ERROR " in x or " WARNING " in x]
+    return "\n".join([*said[-lines:], "--- its last lines:", *text[-lines // 3 :]])
+
+
 @pytest.mark.timeout(1800)  # plan, teach, one part on the simulated cell, shared 2 cores
 def test_an_engineer_takes_the_emblem_from_mesh_to_an_active_recipe(cell_run, browser):
+    try:
+        mesh_to_active_recipe(cell_run, browser)
+    except Exception as exc:  # the cell's own account beside the page's (H1: why it ABORTED)
+        tail = log_tail(Path(cell_run["log"]))
+        raise AssertionError(f"{exc}\n--- cell run's log (tail):\n{tail}") from exc
+
+
+def mesh_to_active_recipe(cell_run: dict, browser) -> None:
     base, data = cell_run["hmi"], Path(cell_run["data_dir"])
     page = log_in(browser, base, "erik")
     expect(page.locator("#nav-recipes")).to_be_visible()

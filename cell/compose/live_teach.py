@@ -25,10 +25,12 @@ from cell.compose.build import Cell
 from cell.cycle import Inspector, Outcome, PartInfo
 from cell.packml import Command, State
 from cell.recipe.schema import load_recipe
+from cell.status import CellStatus
 
 log = logging.getLogger(__name__)
 
 START_WAIT_S = 30.0  # RESET to IDLE on a busy host; START then
+WATCH_S = 0.2  # how often a teach looks whether the running cell aborted
 Progress = Callable[[int, int], None]  # parts taught, parts asked for
 
 
@@ -61,10 +63,21 @@ class _Controller:
         self._starting: asyncio.Task[None] | None = None
 
     async def run(self) -> None:
-        await self._done.wait()
-        if self._starting is not None:
-            self._starting.cancel()
-            await asyncio.gather(self._starting, return_exceptions=True)
+        """Until the teach shuts it down; ends in LiveTeachError, naming the cell's alarms,
+        where the running cell aborts meanwhile (the teach then fails at once, not when its
+        part's deadline of minutes has passed)."""
+        try:
+            while not self._done.is_set():
+                if self._real.packml.state in (State.ABORTING, State.ABORTED):
+                    raise LiveTeachError(
+                        f"the cell aborted during the teach{_because(self._real.status)}"
+                    )
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(self._done.wait(), WATCH_S)
+        finally:
+            if self._starting is not None:
+                self._starting.cancel()
+                await asyncio.gather(self._starting, return_exceptions=True)
 
     def request(self, command: Command, why: str = "teach") -> None:
         self._real.request(command, why)
@@ -125,7 +138,10 @@ class LiveTeach:
         async with self._lock:
             state = self.cell.controller.packml.state
             if state not in (State.IDLE, State.STOPPED):
-                raise LiveTeachError(f"the cell is {state.name}: teach only while IDLE or STOPPED")
+                raise LiveTeachError(
+                    f"the cell is {state.name}{_because(self.cell.controller.status)}: teach "
+                    "only while IDLE or STOPPED"
+                )
             recipe = load_recipe(path)
             sink = _Lines(lambda line: _progress(line, progress))
             try:
@@ -150,6 +166,13 @@ class LiveTeach:
                 "context": golden.manifest.get("context", {}),
                 "live": True,
             }
+
+
+def _because(status: CellStatus) -> str:
+    """`` (ALARM: text; ...)``: the cell's active alarms, the most urgent first (why it
+    aborted), for a refusal's message; nothing without alarms."""
+    alarms = sorted(status.snapshot().alarms, key=lambda a: (a.priority, int(a.code)))
+    return f" ({'; '.join(f'{a.code.name}: {a.text}' for a in alarms)})" if alarms else ""
 
 
 def _progress(line: str, progress: Progress) -> None:

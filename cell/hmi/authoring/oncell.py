@@ -85,15 +85,21 @@ class OnCell:
         n: int,
         state_now: Callable[[], str],
         live: LiveActivation | None = None,
+        alarms_now: Callable[[], list[str]] = list,
     ) -> dict[str, Any]:
         """Make version ``n`` the one the cell runs. With ``live`` (the HMI of ``cell run``) the
         running controller's book swaps to it (:mod:`cell.recipe.activation`), the pointer
         written in the same step; without, the pointer alone (read when the cell next builds).
-        ``state_now`` is asked before and once more just before the swap."""
+        ``state_now`` is asked before and once more just before the swap; a refusal for the
+        cell's state names the cell's active alarms (``alarms_now``: why it aborted, say)."""
         state = state_now()
         if state not in RUNNABLE_STATES:
+            alarms = alarms_now()
             raise AuthoringError(
-                f"the cell is {state}: activate a recipe only while it is IDLE or STOPPED", 409
+                f"the cell is {state}{_because(alarms)}: activate a recipe only while it is "
+                "IDLE or STOPPED",
+                409,
+                alarms=alarms,
             )
         path = versions.version_path(self.data_dir, name, n)
         check = await self.checker.check({"path": str(path), "golden": True})
@@ -111,7 +117,10 @@ class OnCell:
         def gate() -> str | None:  # on the loop, right before the swap
             now = state_now()
             if now not in RUNNABLE_STATES:
-                return f"the cell left IDLE/STOPPED (it is {now}) while {name} v{n} was prepared"
+                return (
+                    f"the cell left IDLE/STOPPED (it is {now}{_because(alarms_now())}) while "
+                    f"{name} v{n} was prepared"
+                )
             versions.activate(self.data_dir, name, n)
             return None
 
@@ -127,3 +136,8 @@ class OnCell:
         return {
             "name": name, "version": n, "previous": previous, "sha256": digest, "id": rid, **out
         }  # fmt: skip
+
+
+def _because(alarms: list[str]) -> str:
+    """`` (ALARM: text; ...)`` for a refusal's message, or nothing without alarms."""
+    return f" ({'; '.join(alarms)})" if alarms else ""

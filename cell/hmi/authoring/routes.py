@@ -256,13 +256,20 @@ def add_routes(app: web.Application, hmi: HmiServer) -> None:
         )
         return web.json_response({"ok": True, "job": job.to_dict()})
 
+    def alarms_now() -> list[str]:
+        """The cell's active alarms, the most urgent first, for a refusal (why it ABORTED)."""
+        alarms = sorted(hmi.status.snapshot().alarms, key=lambda a: (a.priority, int(a.code)))
+        return [f"{a.code.name}: {a.text}" for a in alarms]
+
     @author()
     async def activate(request: web.Request) -> web.StreamResponse:
         name, n = name_of(request), number_of(request)
         state = hmi.status.snapshot().state.name
         live = getattr(hmi, "activation", None)
         try:
-            out = await svc.activate(name, n, lambda: hmi.status.snapshot().state.name, live)
+            out = await svc.activate(
+                name, n, lambda: hmi.status.snapshot().state.name, live, alarms_now
+            )
         except AuthoringError as exc:
             audit(request, "recipe_activate_refused", recipe=name, version=n, why=str(exc))
             raise
