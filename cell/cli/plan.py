@@ -178,7 +178,9 @@ def run(args: argparse.Namespace) -> int:
         if physics_rule:
             if getattr(args, "exposure_us", None) is None:
                 args.exposure_us = kept_exposure_us(args.out)
-            physics = physics_rule_of(args, defects, _cell_light(args.config)[0])
+            # the light planned with: the layout's where one is given, as the geometry below
+            light = _cell_light(args.config, getattr(args, "layout", None))[0]
+            physics = physics_rule_of(args, defects, light, _layout_standoff(args))
         else:
             maps = success_maps(
                 read_study_rows(study, rate_column(args.detect_dn)),
@@ -198,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"cell plan: {exc}", file=sys.stderr)
         return 2
     rig = Rig(
-        standoff_mm=geometry["standoff_mm"],
+        standoff_mm=_layout_standoff(args) or geometry["standoff_mm"],
         px_per_mm=args.px_per_mm,
         projector_offset_mm=geometry["projector_offset_mm"],
         light_in_part_mm=geometry.get("light_in_part_mm"),
@@ -317,8 +319,21 @@ def _verify(plan: Plan) -> dict[str, Any]:
     }
 
 
+def _layout_standoff(args: argparse.Namespace) -> float | None:
+    """The working distance a ``--layout`` file states (its ``standoff_mm``), else None."""
+    path = getattr(args, "layout", None)
+    if path is None:
+        return None
+    from cell.planning.design import load_layout
+
+    return load_layout(path).standoff_mm
+
+
 def physics_rule_of(
-    args: argparse.Namespace, defects: tuple[str, ...] | None, light: Any = None
+    args: argparse.Namespace,
+    defects: tuple[str, ...] | None,
+    light: Any = None,
+    standoff_mm: float | None = None,
 ) -> Any:
     """The physics rule for the plan's settings (built by the composition root): under a
     pattern screen seen in reflection where the cell's light is one (each pose then takes its
@@ -330,7 +345,7 @@ def physics_rule_of(
         return planner_screen_physics(
             mount=design.screen_mount(light), fixed=not light.on_tool,
             screen_mm=design.screen_size_mm(light), pitch_mm=light.pixel_pitch_mm,
-            **_physics_settings(args, defects),
+            standoff_mm=standoff_mm, **_physics_settings(args, defects),
         )  # fmt: skip
     return planner_physics(**_physics_settings(args, defects))
 
