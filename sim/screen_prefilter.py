@@ -67,6 +67,10 @@ from sim.screen_reflection import (
 
 BRDF_TABLE_BINS = 64
 DIFFUSE_GRID = 4
+# The camera twin's screen pass cuts the screen finer than the planner's default: under the
+# recipe's 160 mm regions the 4 x 4 cells' means were 0.8-0.9 % off the exact diffuse term on the
+# emblem, 6 x 6 0.2 % (36 vector irradiances fit llvmpipe's varyings; 8 x 8 would not)
+RENDER_GRID = 6
 _JACOBIAN_STEP = 0.5  # finite-difference step in slope, as a fraction of m (a secant over the lobe)
 TailKind = Literal["share", "taps"]
 

@@ -242,10 +242,13 @@ class NumpyMeshRenderer:
             # the cells' vector irradiance interpolated from the face's corners, as in GL
             mesh = part.mesh
             bary = trimesh.triangles.points_to_barycentric(mesh.triangles[tri], p)
-            corners = sp.cell_vectors(part.vertices_mm[part.faces[tri]].reshape(-1, 3), screen)
+            grid = sp.RENDER_GRID
+            corners = sp.cell_vectors(
+                part.vertices_mm[part.faces[tri]].reshape(-1, 3), screen, grid
+            )
             phi = np.einsum("nk,nkci->nci", bary, corners.reshape(len(p), 3, *corners.shape[1:]))
             rad = sp.prefiltered_radiance(
-                p, normal, view, screen, m, albedo=albedo, g=scene.g, vectors=phi
+                p, normal, view, screen, m, albedo=albedo, g=scene.g, vectors=phi, grid=grid
             )
         else:
             rad = sr.reflected_radiance(

@@ -101,7 +101,7 @@ class ScreenUploads:
         key = screen.image_hash()
         kept = self._stacks.pop(key, None)
         if kept is None:
-            means = sp.grid_means(screen.image, sp.DIFFUSE_GRID).reshape(-1, 3)
+            means = sp.grid_means(screen.image, sp.RENDER_GRID).reshape(-1, 3)
             kept = (screen.mips(), means)
         self._stacks[key] = kept  # most recent last
         while len(self._stacks) > STACKS_KEPT:
@@ -139,7 +139,7 @@ class ScreenUploads:
     def defines() -> dict[str, Any]:
         return {
             "SCR_TAPS": sp.MAX_TAPS,
-            "SCR_GRID": sp.DIFFUSE_GRID,
+            "SCR_GRID": sp.RENDER_GRID,
             "SCR_BINS": sp.BRDF_TABLE_BINS,
         }
 
@@ -163,6 +163,6 @@ class ScreenUploads:
             "u_scr_stack": unit,
             "u_scr_gain": screen.radiance * scene.exposure,
             "u_scr_table": UniformArray("float", table),
-            "u_scr_corners": UniformArray("vec3", screen_corners(screen, sp.DIFFUSE_GRID)),
+            "u_scr_corners": UniformArray("vec3", screen_corners(screen, sp.RENDER_GRID)),
             "u_scr_means": UniformArray("vec3", means),
         }
