@@ -97,4 +97,6 @@ class TeachInspector:
             await asyncio.to_thread(golden_mod.teach_capture, imgs, thresholds)
             for imgs in self.images
         ]
-        return golden_mod.save(recipe, models, directory, context)
+        # off the loop too: compressing the models took 17 s at load 10 on the running cell,
+        # its scans (PLC heartbeat, e-stop, HMI) stopped meanwhile (H1)
+        return await asyncio.to_thread(golden_mod.save, recipe, models, directory, context)
