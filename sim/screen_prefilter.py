@@ -67,10 +67,13 @@ from sim.screen_reflection import (
 
 BRDF_TABLE_BINS = 64
 DIFFUSE_GRID = 4
-# The camera twin's screen pass cuts the screen finer than the planner's default: under the
-# recipe's 160 mm regions the 4 x 4 cells' means were 0.8-0.9 % off the exact diffuse term on the
-# emblem, 6 x 6 0.2 % (36 vector irradiances fit llvmpipe's varyings; 8 x 8 would not)
-RENDER_GRID = 6
+# The camera twin's screen pass's cells (the GL pass interpolates one vector irradiance a cell).
+# Under the recipe's 160 mm regions 4 x 4 cells' means are 0.8-0.9 % off the exact diffuse term
+# on the emblem's hub and upper windows, 6 x 6 0.2 % (bench windows against Mitsuba, draft + MSAA:
+# hub 0.88 -> 0.46 %, upper 1.32 -> 1.02 %), but 6 x 6 costs ~45 % more GL time on llvmpipe
+# (the varyings: draft 1.6 -> 2.35 s, MSAA 1.9 -> 3.6 s at load ~9), against the 1 s target;
+# so 4 x 4 until the pass runs where that cost is small (docs/camera-twin.md, render times)
+RENDER_GRID = 4
 _JACOBIAN_STEP = 0.5  # finite-difference step in slope, as a fraction of m (a secant over the lobe)
 TailKind = Literal["share", "taps"]
 
