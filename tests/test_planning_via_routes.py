@@ -66,6 +66,21 @@ def test_two_via_points_where_one_is_not_enough_and_the_penalty_only_without_a_r
     assert boxed((0.0, 0.0), (10.0, 0.0)) == pytest.approx(1000.0 + 10.0)
 
 
+def test_a_via_point_may_change_the_arm_configuration_where_the_maps_own_is_cut_off():
+    # viewpoint c's map configuration lies beyond the wall from a; its other configuration
+    # (5, 4) reaches both ends
+    joints = {(0.0, 0.0): (0.0, 0.0), (10.0, 0.0): (10.0, 0.0), (5.0, 3.0): (6.0, -3.0)}
+    wall = [((5.0, -5.0), (5.0, 2.0))]
+    plain = ViaRouter(joints, _line_blocked(wall), _dist, 1000.0)
+    assert not plain.route((0.0, 0.0), (10.0, 0.0)).free
+    router = ViaRouter(
+        joints, _line_blocked(wall), _dist, 1000.0, alternatives={(5.0, 3.0): [(5.0, 4.0)]}
+    )
+    r = router.route((0.0, 0.0), (10.0, 0.0))
+    assert r.free and r.via == ((5.0, 3.0),) and r.joints == ((5.0, 4.0),)
+    assert r.seconds == pytest.approx(2 * np.hypot(5.0, 4.0))
+
+
 def test_the_ordering_uses_the_via_costs_and_tour_routes_names_each_move():
     views = [(0.0, 0.0), (10.0, 0.0), (5.0, 3.0)]
     router = ViaRouter(_grid(views), _line_blocked([((5.0, -1.0), (5.0, 2.0))]), _dist, 1000.0)
@@ -90,7 +105,8 @@ def test_the_robot_twins_colliding_move_gets_a_via_route_free_leg_by_leg():
     r = travel.route(a, b)
     assert isinstance(r, Route) and r.free and 1 <= len(r.via) <= 2
     assert reach(list(r.via), 300.0) == [True] * len(r.via)
-    qs = [travel.joints[v] for v in (a, *r.via, b)]
+    assert len(r.joints) == len(r.via)  # the configuration timed at each via point
+    qs = [travel.joints[a], *r.joints, travel.joints[b]]
     checker = CollisionChecker(replace(DEFAULT_LAYOUT, standoff_m=0.3, tool_extras=()))
     assert checker.first_collision(np.stack([qs[0], qs[-1]])) is not None  # straight: collides
     for qa, qb in itertools.pairwise(qs):

@@ -120,14 +120,14 @@ async def _run_on_sim_robot(tmp_path, router, via):
     from cell.geometry.viewpoints import capture_pose
     from sim.robot.inprocess import SimRobot
 
-    rec = load_recipe(_recipe(tmp_path, _captures(via)))
-    by_pose = {
-        tuple(np.round(capture_pose(y, p, 300.0, layout=DEFAULT_LAYOUT), 9)): q
-        for (y, p), q in router.joints.items()
-    }
+    route = router.route(A, B)
+    rec = load_recipe(_recipe(tmp_path, _captures(list(route.via) if via else [])))
+    # the configurations the planner timed: the map's at the captures, the route's between
+    sequence = [router.joints[A], *(route.joints if via else ()), router.joints[B]]
 
     def joints_for(poses):
-        return [by_pose[tuple(np.round(p, 9))] for p in poses]
+        assert len(poses) == len(sequence)
+        return sequence
 
     def pose_for(yaw, pitch, standoff):
         return capture_pose(yaw, pitch, standoff, layout=DEFAULT_LAYOUT)
@@ -157,12 +157,12 @@ async def _run_on_sim_robot(tmp_path, router, via):
 async def test_a_recipe_with_via_points_runs_on_the_simulated_robot(tmp_path, router):
     route = router.route(A, B)
     assert route.free and route.via
-    straight, _, _ = await _run_on_sim_robot(tmp_path, router, [])
+    straight, _, _ = await _run_on_sim_robot(tmp_path, router, via=False)
     assert straight.outcome.protective_stop  # the straight joint path drives into the tool
     assert straight.outcome.verdict is Verdict.INCOMPLETE
-    record, targets, robot = await _run_on_sim_robot(tmp_path, router, list(route.via))
+    record, targets, robot = await _run_on_sim_robot(tmp_path, router, via=True)
     assert record.outcome.verdict is Verdict.OK, record.outcome.reason
     assert not record.outcome.protective_stop
-    assert targets == [router.joints[v] for v in (A, *route.via, B)]
+    assert targets == [router.joints[A], *route.joints, router.joints[B]]
     # the robot stopped at each via point: its simulated motion is the sum of the legs
     assert robot.motion_time_s == pytest.approx(route.seconds, rel=1e-6)

@@ -25,13 +25,16 @@ def planner_robot(
     joint's ``speed_rad_s`` and ``accel_rad_s2`` (default: URScript's movej defaults, what the
     recipe engine sends unless the recipe says otherwise). ``travel_fn`` is a
     :class:`cell.planning.ordering.ViaRouter`: a move whose straight joint path collides goes
-    through one or two via viewpoints of the map (its ``route``), and costs COLLIDING_MOVE_S on
-    top only where no collision-free route exists."""
+    through one or two via viewpoints of the map, each in its map configuration or another
+    collision-free one (its ``route``), and costs COLLIDING_MOVE_S on top only where no
+    collision-free route exists."""
     from dataclasses import replace
 
     import numpy as np
 
+    from cell.geometry import kinematics as kin
     from cell.geometry.layout import DEFAULT_LAYOUT
+    from cell.geometry.viewpoints import capture_pose
     from cell.planning.ordering import ViaRouter
     from sim.robot.collision import CollisionChecker
     from sim.robot.motion import movej_time_s
@@ -54,7 +57,28 @@ def planner_robot(
     def leg_s(qa: Any, qb: Any) -> float:
         return movej_time_s(qa, qb, speed_rad_s, accel_rad_s2)
 
-    return reach, ViaRouter(q, leg_free, leg_s, COLLIDING_MOVE_S)
+    # a viewpoint's other collision-free arm configurations (each the variant nearest the map's
+    # own), via points where the map's configurations lie in branches no free straight path
+    # joins (the emblem's tool screen: two such moves of its tour, issue 16)
+    alternatives: dict[tuple[float, float], list[Any]] = {}
+    for (yaw, pitch), qv in q.items():
+        if qv is None:
+            continue
+        here = np.asarray(qv)
+        pose = capture_pose(yaw, pitch, layout=layout)
+        branches: dict[tuple[float, ...], Any] = {}
+        for sol in kin.ik(pose, layout.tcp_offset, q6_singular=float(here[5])):
+            key = tuple(np.round(np.mod(sol + np.pi, 2 * np.pi), 3))
+            best = branches.get(key)
+            if best is None or np.max(np.abs(sol - here)) < np.max(np.abs(best - here)):
+                branches[key] = sol
+        own = tuple(np.round(np.mod(here + np.pi, 2 * np.pi), 3))
+        alternatives[(yaw, pitch)] = [
+            tuple(float(v) for v in sol)
+            for key, sol in sorted(branches.items())
+            if key != own and not checker.in_collision(sol)
+        ]
+    return reach, ViaRouter(q, leg_free, leg_s, COLLIDING_MOVE_S, alternatives=alternatives)
 
 
 def planner_face_id_renderer(

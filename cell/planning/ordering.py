@@ -74,24 +74,30 @@ View = tuple[float, float]
 class Route:
     """How the robot goes from one viewpoint to the next: through ``via`` (viewpoints, in order;
     empty for the straight move) in ``seconds`` (the sum of its legs' moveJ times); ``free``:
-    every leg collision-free (False only where no route of at most two via points is)."""
+    every leg collision-free (False only where no route of at most two via points is);
+    ``joints``: the arm configuration the planner timed at each via point."""
 
     via: tuple[View, ...]
     seconds: float
     free: bool
+    joints: tuple[Any, ...] = ()
 
     def reversed(self) -> Route:
-        return Route(self.via[::-1], self.seconds, self.free)
+        return Route(self.via[::-1], self.seconds, self.free, self.joints[::-1])
 
 
 class ViaRouter:
-    """A :data:`TravelFn` over a robot's reachability map (``joints``: viewpoint -> joint
-    configuration) whose straight moves may collide: :meth:`route` gives the fastest
-    collision-free route of at most ``max_via`` via points (each a viewpoint of the map), and a
-    call its seconds, plus ``colliding_s`` where no route is free (the straight move's time
-    then, so the ordering still sees how far it is). ``leg_free(qa, qb)`` checks one straight
-    joint path, ``leg_s(qa, qb)`` times it; both symmetric, so a route back is the route there
-    reversed."""
+    """A :data:`TravelFn` over a robot's reachability map (``joints``: viewpoint -> the joint
+    configuration a capture there takes) whose straight moves may collide: :meth:`route` gives
+    the fastest collision-free route of at most ``max_via`` via points, and a call its seconds,
+    plus ``colliding_s`` where no route is free (the straight move's time then, so the
+    ordering still sees how far it is). A via point is a viewpoint of the map in its map
+    configuration or in one of ``alternatives`` (viewpoint -> other collision-free
+    configurations): the map holds one configuration a viewpoint, and two viewpoints in
+    different arm configurations may have no free straight path between them through any
+    number of map configurations, only through a change of configuration on the way.
+    ``leg_free(qa, qb)`` checks one straight joint path, ``leg_s(qa, qb)`` times it; both
+    symmetric, so a route back is the route there reversed."""
 
     def __init__(
         self,
@@ -100,63 +106,76 @@ class ViaRouter:
         leg_s: Callable[[Any, Any], float],
         colliding_s: float,
         max_via: int = 2,
+        alternatives: Mapping[View, Sequence[Any]] | None = None,
     ) -> None:
         self.joints = {(float(v[0]), float(v[1])): q for v, q in joints.items() if q is not None}
+        # nodes: every map configuration (index = its place in self.joints), then alternatives
+        self._nodes: list[tuple[View, Any]] = list(self.joints.items())
+        self._index = {v: i for i, (v, _q) in enumerate(self._nodes)}
+        for v, qs in (alternatives or {}).items():
+            key = (float(v[0]), float(v[1]))
+            if key in self.joints:
+                self._nodes += [(key, q) for q in qs if tuple(q) != tuple(self.joints[key])]
         self._free_fn, self._time_fn = leg_free, leg_s
         self.colliding_s = colliding_s
         self.max_via = max_via
-        self._free: dict[tuple[View, View], bool] = {}
-        self._time: dict[tuple[View, View], float] = {}
-        self._routes: dict[tuple[View, View], Route] = {}
+        self._free: dict[tuple[int, int], bool] = {}
+        self._time: dict[tuple[int, int], float] = {}
+        self._routes: dict[tuple[int, int], Route] = {}
         self.legs_checked = 0
 
-    def _key(self, a: View, b: View) -> tuple[View, View]:
-        return (a, b) if a <= b else (b, a)
-
-    def leg_free(self, a: View, b: View) -> bool:
-        k = self._key(a, b)
+    def leg_free(self, i: int, j: int) -> bool:
+        k = (i, j) if i <= j else (j, i)
         if k not in self._free:
-            self._free[k] = bool(self._free_fn(self.joints[a], self.joints[b]))
+            self._free[k] = bool(self._free_fn(self._nodes[i][1], self._nodes[j][1]))
             self.legs_checked += 1
         return self._free[k]
 
-    def leg_s(self, a: View, b: View) -> float:
-        k = self._key(a, b)
+    def leg_s(self, i: int, j: int) -> float:
+        k = (i, j) if i <= j else (j, i)
         if k not in self._time:
-            self._time[k] = float(self._time_fn(self.joints[a], self.joints[b]))
+            self._time[k] = float(self._time_fn(self._nodes[i][1], self._nodes[j][1]))
         return self._time[k]
 
-    def _q(self, v: View) -> View:
+    def _node(self, v: View) -> int:
         key = (float(v[0]), float(v[1]))
-        if key not in self.joints:
+        if key not in self._index:
             raise ValueError(f"no joint configuration for viewpoint {v}")
-        return key
+        return self._index[key]
 
     def route(self, a: View, b: View) -> Route:
-        a, b = self._q(a), self._q(b)
-        k = self._key(a, b)
+        i, j = self._node(a), self._node(b)
+        k = (i, j) if i <= j else (j, i)
         if k not in self._routes:
             self._routes[k] = self._search(*k)
         r = self._routes[k]
-        return r if (a, b) == k else r.reversed()
+        return r if (i, j) == k else r.reversed()
 
     def __call__(self, a: View, b: View) -> float:
         r = self.route(a, b)
         return r.seconds + (0.0 if r.free else self.colliding_s)
 
-    def _search(self, a: View, b: View) -> Route:
+    def _route(self, t: float, nodes: Sequence[int]) -> Route:
+        return Route(
+            tuple(self._nodes[n][0] for n in nodes),
+            t,
+            True,
+            tuple(self._nodes[n][1] for n in nodes),
+        )
+
+    def _search(self, a: int, b: int) -> Route:
         if a == b or self.leg_free(a, b):
             return Route((), self.leg_s(a, b), True)
-        others = [v for v in self.joints if v not in (a, b)]
+        others = [n for n in range(len(self._nodes)) if n not in (a, b)]
         # one via point: candidates by their route's time, the first whose legs are both free
         # is the fastest (the time is exact, not a bound)
         if self.max_via >= 1:
-            for t, v in sorted((self.leg_s(a, v) + self.leg_s(v, b), v) for v in others):
-                if self.leg_free(a, v) and self.leg_free(v, b):
-                    return Route((v,), t, True)
+            for t, n in sorted((self.leg_s(a, n) + self.leg_s(n, b), n) for n in others):
+                if self.leg_free(a, n) and self.leg_free(n, b):
+                    return self._route(t, (n,))
         if self.max_via >= 2:
-            from_a = [v for v in others if self.leg_free(a, v)]
-            to_b = [v for v in others if self.leg_free(v, b)]
+            from_a = [n for n in others if self.leg_free(a, n)]
+            to_b = [n for n in others if self.leg_free(n, b)]
             pairs = sorted(
                 (self.leg_s(a, u) + self.leg_s(u, w) + self.leg_s(w, b), u, w)
                 for u in from_a
@@ -165,7 +184,7 @@ class ViaRouter:
             )
             for t, u, w in pairs:
                 if self.leg_free(u, w):
-                    return Route((u, w), t, True)
+                    return self._route(t, (u, w))
         return Route((), self.leg_s(a, b), False)
 
 
