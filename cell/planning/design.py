@@ -19,7 +19,7 @@ Cycle time (simulated, at the robot's real speeds): the planner's tour (home, ev
 home) of moveJ at the leading joint's speed and acceleration the recipe sends its moves with
 (``JOINT_SPEED_RAD_S``, ``JOINT_ACCEL_RAD_S2`` by default; sim.robot.motion.movej_time_s, the
 robot twin's timing), plus each pose's own exposures: every exposure's time (the recipe's
-exposure x its bracket) and ``EXPOSURE_OVERHEAD_S`` for the pattern switch and read-out
+exposure x its bracket) and ``EXPOSURE_OVERHEAD_S`` for the settle, pattern switch and read-out
 (cell.planning.exposures).
 """
 
