@@ -46,7 +46,9 @@ def _captures(via: list[tuple[float, float]]) -> str:
 
 
 def test_old_recipes_load_unchanged_with_no_via_points():
-    for path in sorted((ROOT / "recipes").glob("*.yaml")):
+    old = [p for p in sorted((ROOT / "recipes").glob("*.yaml")) if "via:" not in p.read_text()]
+    assert len(old) >= 3  # the recipes written before via points (emblem-screen v2 has them)
+    for path in old:
         r = load_recipe(path)
         assert all(c.via == () for c in r.captures), path
         assert r.motion.retract_via == ()

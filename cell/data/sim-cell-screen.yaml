@@ -1,8 +1,9 @@
 # The all-simulated cell with a pattern screen seen in reflection instead of the projector (issue
 # 16; the layout chosen by `cell design`, docs/decisions/0008-emblem-cell-layout.md): a 13.3 inch
 # LCD (1920 x 1080, 0.153 mm pitch: 294 x 165 mm) carried on the tool as a deflectometry head
-# (recipes/layouts/tool-screen.yaml), its face in the camera's image plane and square to the
-# optical axis, the camera looking through a hole in it; the camera twin renders its reflection
+# (recipes/layouts/tool-screen-200.yaml), its face in the camera's image plane and square to the
+# optical axis, the camera looking through a hole in it, 200 mm from the part (its recipe's
+# standoff; a lens of 3000 px focal length keeps 15 px/mm); the camera twin renders its reflection
 # (sim.screen_reflection, docs/camera-twin.md). Otherwise as sim-cell.yaml:
 # the PLC, the screen and the robot twins run as their own processes on
 # loopback and the real drivers talk to them over the real wire (Modbus TCP, serial over
@@ -54,7 +55,7 @@ devices:
     backend: sim       # the camera twin in this process (lossless frames)
     width_px: 2448
     height_px: 2048
-    focal_px: 4500     # 15 px/mm at the 300 mm standoff
+    focal_px: 3000     # 15 px/mm at the head's 200 mm working distance (tool-screen-200)
     engine: gl
     quality: draft
     seed: 1
